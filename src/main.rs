@@ -1,0 +1,34 @@
+//! `radiant`: serve, render, compare.
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "radiant",
+    version,
+    about = "A Monte Carlo rendering server and command-line renderer"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start the HTTP rendering service.
+    Serve(radiant::server::ServeArgs),
+    /// Render one image.
+    Render(radiant::cli::RenderArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Serve(args) => radiant::server::run(args),
+        Command::Render(args) => radiant::cli::render_command(args),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

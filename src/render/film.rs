@@ -1,0 +1,227 @@
+//! The film: per pixel, f64 sums of the radiance samples and of their
+//! squares (48 bytes a pixel). Pixels are rendered in chunks of [`CHUNK`]
+//! and every pixel of a chunk holds the same number of samples, so the count
+//! is kept per chunk. From these a snapshot gives the mean
+//! image and the per-pixel variance of that mean — the estimate of its own
+//! error every render reports.
+
+use glam::Vec3;
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Accum {
+    pub sum: [f64; 3],
+    pub sum2: [f64; 3],
+}
+
+impl Accum {
+    #[inline]
+    pub fn add(&mut self, v: Vec3) {
+        let v = [v.x as f64, v.y as f64, v.z as f64];
+        for k in 0..3 {
+            self.sum[k] += v[k];
+            self.sum2[k] += v[k] * v[k];
+        }
+    }
+}
+
+/// Pixels per parallel work item: a few rows of a small image, part of a row
+/// of a large one.
+pub const CHUNK: usize = 128;
+
+#[derive(Clone, Debug)]
+pub struct Film {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<Accum>,
+    /// Samples in each chunk's pixels. They differ only when a pass was
+    /// cancelled part way.
+    pub chunk_spp: Vec<u32>,
+    /// Samples in every pixel (the smallest chunk count).
+    pub spp: u32,
+}
+
+/// An RGB float image, row-major, top row first.
+#[derive(Clone, Debug)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<[f32; 3]>,
+}
+
+impl Image {
+    pub fn new(width: u32, height: u32) -> Self {
+        Image {
+            width,
+            height,
+            data: vec![[0.0; 3]; (width * height) as usize],
+        }
+    }
+}
+
+/// The mean image and the variance of each pixel's mean.
+#[derive(Clone, Debug)]
+pub struct Snapshot {
+    pub spp: u32,
+    pub mean: Image,
+    pub variance: Image,
+}
+
+/// Summary error estimates of a snapshot.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct ErrorEstimate {
+    /// Mean over pixels and channels of the variance of the pixel mean: the
+    /// MSE of the image, estimated from its own samples.
+    pub mse: f64,
+    /// √mse.
+    pub rmse: f64,
+    /// Mean of variance / (mean² + 0.01): the relative MSE.
+    pub rel_mse: f64,
+}
+
+impl Film {
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = (width * height) as usize;
+        Film {
+            width,
+            height,
+            pixels: vec![Accum::default(); n],
+            chunk_spp: vec![0; n.div_ceil(CHUNK)],
+            spp: 0,
+        }
+    }
+
+    /// Samples held by pixel `i`.
+    #[inline]
+    pub fn pixel_spp(&self, i: usize) -> u32 {
+        self.chunk_spp[i / CHUNK]
+    }
+
+    /// Adds `n` samples to every chunk (after a complete pass).
+    pub fn add_pass(&mut self, n: u32) {
+        for c in &mut self.chunk_spp {
+            *c += n;
+        }
+        self.spp += n;
+    }
+
+    /// Sets all chunk counts at once (for a film built by hand).
+    pub fn set_spp(&mut self, n: u32) {
+        self.chunk_spp.iter_mut().for_each(|c| *c = n);
+        self.spp = n;
+    }
+
+    /// Mean and variance of the mean, per pixel and channel.
+    pub fn snapshot(&self) -> Snapshot {
+        let mut mean = Image::new(self.width, self.height);
+        let mut variance = Image::new(self.width, self.height);
+        for (i, a) in self.pixels.iter().enumerate() {
+            let spp = self.pixel_spp(i);
+            let n = spp as f64;
+            if spp > 0 {
+                for k in 0..3 {
+                    let m = a.sum[k] / n;
+                    mean.data[i][k] = m as f32;
+                    if spp > 1 {
+                        // Unbiased sample variance, divided by n for the mean.
+                        let s2 = ((a.sum2[k] - n * m * m) / (n - 1.0)).max(0.0);
+                        variance.data[i][k] = (s2 / n) as f32;
+                    }
+                }
+            }
+        }
+        Snapshot {
+            spp: self.spp,
+            mean,
+            variance,
+        }
+    }
+
+    /// The mean image only.
+    pub fn mean(&self) -> Image {
+        let data = self
+            .pixels
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let n = self.pixel_spp(i).max(1) as f64;
+                [
+                    (a.sum[0] / n) as f32,
+                    (a.sum[1] / n) as f32,
+                    (a.sum[2] / n) as f32,
+                ]
+            })
+            .collect();
+        Image {
+            width: self.width,
+            height: self.height,
+            data,
+        }
+    }
+}
+
+impl Snapshot {
+    pub fn error(&self) -> ErrorEstimate {
+        if self.spp < 2 {
+            return ErrorEstimate {
+                mse: f64::NAN,
+                rmse: f64::NAN,
+                rel_mse: f64::NAN,
+            };
+        }
+        let (mut mse, mut rel) = (0.0f64, 0.0f64);
+        for (v, m) in self.variance.data.iter().zip(&self.mean.data) {
+            for k in 0..3 {
+                mse += v[k] as f64;
+                rel += v[k] as f64 / ((m[k] as f64).powi(2) + 0.01);
+            }
+        }
+        let n = (self.variance.data.len() * 3) as f64;
+        ErrorEstimate {
+            mse: mse / n,
+            rmse: (mse / n).sqrt(),
+            rel_mse: rel / n,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_accumulation_does_not_drift() {
+        // 2·10⁶ samples of 0.1 (not exact in binary): f64 sums keep the mean
+        // to ~1e-12, where an f32 sum would be off by percents.
+        let mut film = Film::new(1, 1);
+        let n = 2_000_000u32;
+        for _ in 0..n {
+            film.pixels[0].add(Vec3::splat(0.1));
+        }
+        film.set_spp(n);
+        let s = film.snapshot();
+        let m = s.mean.data[0][0] as f64;
+        assert!((m - 0.1f32 as f64).abs() < 1e-9, "{m}");
+        assert!(s.variance.data[0][0] < 1e-12);
+        let mut f32_sum = 0.0f32;
+        for _ in 0..n {
+            f32_sum += 0.1;
+        }
+        assert!(
+            (f32_sum / n as f32 - 0.1).abs() > 1e-3,
+            "the f32 baseline should drift"
+        );
+    }
+
+    #[test]
+    fn variance_of_the_mean() {
+        let mut film = Film::new(1, 1);
+        for v in [1.0f32, 2.0, 3.0, 4.0] {
+            film.pixels[0].add(Vec3::splat(v));
+        }
+        film.set_spp(4);
+        let s = film.snapshot();
+        // Sample variance 5/3, of the mean 5/12.
+        assert!((s.mean.data[0][0] - 2.5).abs() < 1e-6);
+        assert!((s.variance.data[0][0] - 5.0 / 12.0).abs() < 1e-6);
+    }
+}

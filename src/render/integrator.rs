@@ -1,0 +1,238 @@
+//! The estimators: one path loop, five strategies for the light arriving at
+//! each surface point (the `strategy` setting).
+//!
+//! - `uniform`: directions uniform over the hemisphere, pdf 1/(2π);
+//! - `cosine`: cosine-weighted directions, pdf cos θ/π;
+//! - `bsdf`: the material's own importance sampling;
+//! - `light`: next-event estimation — a point on a light, converted to solid
+//!   angle with G(x↔y), and a shadow ray; paths continue by BSDF sampling and
+//!   emitters those rays hit are not counted again;
+//! - `mis`: light and BSDF samples weighted by the power heuristic.
+//!
+//! Each strategy is a const parameter of the loop, so the choice costs
+//! nothing per sample. Radiance seen directly by the camera is counted by
+//! every strategy.
+
+use super::geometry::{max_comp, spawn_origin, Frame, Ray};
+use super::sampler::{dims, Sampler};
+use super::scene::Scene;
+use super::warp;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// The `strategy` setting.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    Uniform,
+    Cosine,
+    Bsdf,
+    Light,
+    #[default]
+    Mis,
+}
+
+impl Strategy {
+    pub const ALL: [Strategy; 5] = [
+        Strategy::Uniform,
+        Strategy::Cosine,
+        Strategy::Bsdf,
+        Strategy::Light,
+        Strategy::Mis,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Uniform => "uniform",
+            Strategy::Cosine => "cosine",
+            Strategy::Bsdf => "bsdf",
+            Strategy::Light => "light",
+            Strategy::Mis => "mis",
+        }
+    }
+
+    /// Whether the strategy samples lights (and so can reach point lights).
+    pub fn samples_lights(self) -> bool {
+        matches!(self, Strategy::Light | Strategy::Mis)
+    }
+
+    pub(crate) const fn id(self) -> u8 {
+        self as u8
+    }
+}
+
+impl std::str::FromStr for Strategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Strategy::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                format!("unknown strategy {s:?} (expected uniform, cosine, bsdf, light or mis)")
+            })
+    }
+}
+
+const UNIFORM: u8 = Strategy::Uniform.id();
+const COSINE: u8 = Strategy::Cosine.id();
+const LIGHT: u8 = Strategy::Light.id();
+const MIS: u8 = Strategy::Mis.id();
+
+/// Path-length settings of the loop.
+#[derive(Clone, Copy, Debug)]
+pub struct PathParams {
+    /// Bounces: 0 = emitted light only, 1 = direct lighting.
+    pub max_depth: u32,
+    /// Russian roulette after this bounce (0-based) and later.
+    pub rr_depth: Option<u32>,
+}
+
+/// Counters a tile keeps while it renders.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Counters {
+    pub rays: u64,
+    pub shadow_rays: u64,
+}
+
+/// Weight of emission found by a direction-sampled ray (not at the camera).
+#[inline(always)]
+fn hit_weight<const ST: u8>(pdf_dir: f32, pdf_light: impl FnOnce() -> f32) -> f32 {
+    match ST {
+        LIGHT => 0.0,
+        MIS => warp::power_heuristic(pdf_dir, pdf_light()),
+        _ => 1.0,
+    }
+}
+
+/// The radiance arriving along the camera ray `ray`, estimated with one path.
+#[inline]
+pub fn li<S: Sampler, const ST: u8>(
+    scene: &Scene,
+    mut ray: Ray,
+    sampler: &S,
+    params: PathParams,
+    counters: &mut Counters,
+) -> Vec3 {
+    let lights = &scene.lights;
+    let mut l = Vec3::ZERO;
+    let mut beta = Vec3::ONE;
+    // The solid-angle pdf of the direction that made `ray`, and its origin:
+    // what MIS needs when the ray finds an emitter.
+    let mut pdf_dir = 0.0f32;
+    let mut prev_p = ray.o;
+    let mut depth = 0u32;
+    loop {
+        counters.rays += 1;
+        let Some(it) = scene.intersect(&ray) else {
+            if let Some(env) = lights.environment {
+                let w = if depth == 0 {
+                    1.0
+                } else {
+                    hit_weight::<ST>(pdf_dir, || {
+                        lights.pdf(env, prev_p, ray.d, Vec3::ZERO, Vec3::ZERO)
+                    })
+                };
+                if let super::light::Light::Environment { radiance } = &lights.list[env as usize] {
+                    l += beta * *radiance * w;
+                }
+            }
+            break;
+        };
+        let wo = -ray.d;
+        let front = wo.dot(it.ng) > 0.0;
+        let shape = &scene.shapes[it.shape as usize];
+        if front {
+            if let Some(light) = shape.light {
+                let w = if depth == 0 {
+                    1.0
+                } else {
+                    hit_weight::<ST>(pdf_dir, || lights.pdf(light, prev_p, ray.d, it.p, it.ng))
+                };
+                l += beta * shape.emission * w;
+            }
+        }
+        if depth >= params.max_depth {
+            break;
+        }
+        let Some(mat) = shape.material else { break };
+        let material = &scene.materials[mat as usize];
+        if material.one_sided() && !front {
+            break; // the back of a one-sided surface is black
+        }
+        let frame = Frame::new(it.ns);
+        let wo_l = frame.to_local(wo);
+
+        // Next-event estimation.
+        if ST == LIGHT || ST == MIS {
+            let u_sel = sampler.get1(dims::light_select(depth));
+            let u = sampler.get2(dims::light_point(depth));
+            if let Some(ls) = lights.sample(it.p, u_sel, u) {
+                let wi_l = frame.to_local(ls.wi);
+                let f = material.eval(wo_l, wi_l);
+                if f != Vec3::ZERO && ls.wi.dot(it.ng) > 0.0 {
+                    let o = spawn_origin(it.p, it.ng, ls.wi);
+                    let shadow = match ls.target {
+                        Some(y) => Ray {
+                            o,
+                            d: y - o,
+                            t_max: 1.0,
+                        },
+                        None => Ray::new(o, ls.wi),
+                    };
+                    counters.shadow_rays += 1;
+                    if !scene.occluded(&shadow) {
+                        let w = if ST == MIS && !ls.delta {
+                            warp::power_heuristic(ls.pdf, material.pdf(wo_l, wi_l))
+                        } else {
+                            1.0
+                        };
+                        l += beta * f * ls.li * (w / ls.pdf);
+                    }
+                }
+            }
+        }
+
+        // Continue the path.
+        let u = sampler.get2(dims::direction(depth));
+        let (wi_l, weight, pdf) = match ST {
+            UNIFORM => {
+                let wi = warp::uniform_hemisphere(u);
+                (
+                    wi,
+                    material.eval(wo_l, wi) * (1.0 / warp::INV_2PI),
+                    warp::INV_2PI,
+                )
+            }
+            COSINE => {
+                let wi = warp::cosine_hemisphere(u);
+                let pdf = warp::cosine_hemisphere_pdf(wi.z);
+                if pdf <= 0.0 {
+                    break;
+                }
+                (wi, material.eval(wo_l, wi) / pdf, pdf)
+            }
+            _ => match material.sample(wo_l, u, sampler.get1(dims::lobe(depth))) {
+                Some(s) => (s.wi, s.weight, s.pdf),
+                None => break,
+            },
+        };
+        let wi = frame.to_world(wi_l).normalize();
+        // A shading normal can send a direction through the geometry: drop it.
+        if weight == Vec3::ZERO || wi.dot(it.ng) <= 0.0 && material.one_sided() {
+            break;
+        }
+        beta *= weight;
+        pdf_dir = pdf;
+        prev_p = it.p;
+        if params.rr_depth.is_some_and(|rr| depth >= rr) {
+            let q = max_comp(beta).min(0.95);
+            if sampler.get1(dims::roulette(depth)) >= q {
+                break;
+            }
+            beta /= q;
+        }
+        depth += 1;
+        ray = Ray::new(spawn_origin(it.p, it.ng, wi), wi);
+    }
+    l
+}

@@ -1,0 +1,303 @@
+//! Light sources and next-event estimation: area emitters (any shape with
+//! `emission`), point lights and a constant environment.
+//!
+//! A light is chosen with probability proportional to its power, then a
+//! point on it: uniformly by area for triangles and disks, uniformly in the
+//! cone of directions it subtends for spheres seen from outside (by area from
+//! inside). [`Lights::pdf`] returns the same density for a direction that
+//! BSDF sampling found, so the two can be combined by MIS.
+
+use super::geometry::{luminance, offset_ray_origin, Ray};
+use super::shape::{Disk, Sphere};
+use super::warp;
+use glam::{Vec2, Vec3};
+use std::f32::consts::PI;
+
+/// Where the emitting area of an area light is.
+#[derive(Clone, Debug)]
+pub enum Emitter {
+    /// Triangles with a cumulative area table for choosing one.
+    Triangles {
+        tris: Vec<[Vec3; 3]>,
+        cdf: Vec<f32>,
+        area: f32,
+    },
+    Sphere(Sphere),
+    Disk(Disk),
+}
+
+#[derive(Clone, Debug)]
+pub enum Light {
+    /// One-sided area emitter of constant radiance `le`.
+    Area { emitter: Emitter, le: Vec3 },
+    /// Radiant intensity `intensity` (W/sr) at `p`.
+    Point { p: Vec3, intensity: Vec3 },
+    /// Constant radiance from every direction that escapes the scene.
+    Environment { radiance: Vec3 },
+}
+
+/// A sampled light contribution at a reference point.
+#[derive(Clone, Copy, Debug)]
+pub struct LightSample {
+    /// Unit direction from the reference point towards the light.
+    pub wi: Vec3,
+    /// Radiance (or intensity/dist² for a point light) arriving along `wi`.
+    pub li: Vec3,
+    /// Solid-angle pdf including the choice of light; for a delta light,
+    /// only the probability of choosing it.
+    pub pdf: f32,
+    /// A point light: no other strategy can find it, so no MIS.
+    pub delta: bool,
+    /// The shadow-ray target (offset off the light's surface), or None for
+    /// a direction to infinity.
+    pub target: Option<Vec3>,
+}
+
+pub struct Lights {
+    pub list: Vec<Light>,
+    /// Probability of choosing each light, and its running sum.
+    pmf: Vec<f32>,
+    cdf: Vec<f32>,
+    pub environment: Option<u32>,
+}
+
+impl Lights {
+    /// `scene_radius`: radius of the scene's bounding sphere, used for the
+    /// environment's power.
+    pub fn new(list: Vec<Light>, scene_radius: f32) -> Self {
+        let power: Vec<f32> = list.iter().map(|l| l.power(scene_radius)).collect();
+        let total: f64 = power.iter().map(|&p| p as f64).sum();
+        let pmf: Vec<f32> = if total > 0.0 {
+            power.iter().map(|&p| (p as f64 / total) as f32).collect()
+        } else {
+            vec![1.0 / list.len().max(1) as f32; list.len()]
+        };
+        let mut cdf = Vec::with_capacity(pmf.len());
+        let mut acc = 0.0f32;
+        for p in &pmf {
+            acc += p;
+            cdf.push(acc);
+        }
+        let environment = list
+            .iter()
+            .position(|l| matches!(l, Light::Environment { .. }))
+            .map(|i| i as u32);
+        Lights {
+            list,
+            pmf,
+            cdf,
+            environment,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.list.is_empty()
+    }
+
+    /// Probability that light `i` is the one sampled.
+    #[inline]
+    pub fn pmf(&self, i: u32) -> f32 {
+        self.pmf[i as usize]
+    }
+
+    /// Samples a light and a point on it as seen from `p`.
+    #[inline]
+    pub fn sample(&self, p: Vec3, u_select: f32, u: Vec2) -> Option<LightSample> {
+        if self.list.is_empty() {
+            return None;
+        }
+        let i = self
+            .cdf
+            .partition_point(|&c| c <= u_select)
+            .min(self.list.len() - 1);
+        let sel = self.pmf[i];
+        if sel <= 0.0 {
+            return None;
+        }
+        let mut s = self.list[i].sample(p, u)?;
+        s.pdf *= sel;
+        Some(s)
+    }
+
+    /// The pdf `sample` would give to direction `wi` from `p` reaching light
+    /// `i` at point `y` with surface normal `ny` (ignored for the
+    /// environment).
+    #[inline]
+    pub fn pdf(&self, i: u32, p: Vec3, wi: Vec3, y: Vec3, ny: Vec3) -> f32 {
+        self.pmf[i as usize] * self.list[i as usize].pdf(p, wi, y, ny)
+    }
+}
+
+impl Light {
+    fn power(&self, scene_radius: f32) -> f32 {
+        match self {
+            Light::Area { emitter, le } => PI * emitter.area() * luminance(*le),
+            Light::Point { intensity, .. } => 4.0 * PI * luminance(*intensity),
+            Light::Environment { radiance } => {
+                PI * PI * scene_radius * scene_radius * luminance(*radiance)
+            }
+        }
+    }
+
+    #[inline]
+    fn sample(&self, p: Vec3, u: Vec2) -> Option<LightSample> {
+        match self {
+            Light::Point { p: lp, intensity } => {
+                let d = *lp - p;
+                let dist2 = d.length_squared();
+                if dist2 == 0.0 {
+                    return None;
+                }
+                Some(LightSample {
+                    wi: d / dist2.sqrt(),
+                    li: *intensity / dist2,
+                    pdf: 1.0,
+                    delta: true,
+                    target: Some(*lp),
+                })
+            }
+            Light::Environment { radiance } => {
+                let wi = warp::uniform_sphere(u);
+                Some(LightSample {
+                    wi,
+                    li: *radiance,
+                    pdf: warp::INV_4PI,
+                    delta: false,
+                    target: None,
+                })
+            }
+            Light::Area { emitter, le } => {
+                if let Emitter::Sphere(s) = emitter {
+                    if let Some(sample) = sample_sphere_cone(s, p, u, *le) {
+                        return Some(sample);
+                    }
+                }
+                let (y, ny) = emitter.sample_area(u);
+                let d = y - p;
+                let dist2 = d.length_squared();
+                if dist2 == 0.0 {
+                    return None;
+                }
+                let wi = d / dist2.sqrt();
+                let cos_l = -wi.dot(ny);
+                if cos_l <= 0.0 {
+                    return None; // the back of a one-sided emitter
+                }
+                let pdf = dist2 / (cos_l * emitter.area());
+                if !(pdf > 0.0 && pdf.is_finite()) {
+                    return None;
+                }
+                Some(LightSample {
+                    wi,
+                    li: *le,
+                    pdf,
+                    delta: false,
+                    target: Some(offset_ray_origin(y, ny)),
+                })
+            }
+        }
+    }
+
+    #[inline]
+    fn pdf(&self, p: Vec3, wi: Vec3, y: Vec3, ny: Vec3) -> f32 {
+        match self {
+            Light::Point { .. } => 0.0,
+            Light::Environment { .. } => warp::INV_4PI,
+            Light::Area { emitter, .. } => {
+                if let Emitter::Sphere(s) = emitter {
+                    if let Some(one_minus_cos) = sphere_cone(s, p) {
+                        return warp::uniform_cone_pdf(one_minus_cos);
+                    }
+                }
+                let dist2 = (y - p).length_squared();
+                let cos_l = wi.dot(ny).abs();
+                if cos_l == 0.0 {
+                    return 0.0;
+                }
+                dist2 / (cos_l * emitter.area())
+            }
+        }
+    }
+
+    /// Whether the light is a delta (point) light, reachable only by light
+    /// sampling.
+    pub fn is_delta(&self) -> bool {
+        matches!(self, Light::Point { .. })
+    }
+}
+
+impl Emitter {
+    pub fn area(&self) -> f32 {
+        match self {
+            Emitter::Triangles { area, .. } => *area,
+            Emitter::Sphere(s) => s.area(),
+            Emitter::Disk(d) => d.area,
+        }
+    }
+
+    /// A uniformly distributed point on the emitter and its front normal.
+    #[inline]
+    fn sample_area(&self, u: Vec2) -> (Vec3, Vec3) {
+        match self {
+            Emitter::Triangles { tris, cdf, area } => {
+                // Choose a triangle by area, then reuse the remainder of u.x.
+                let target = u.x * area;
+                let i = cdf.partition_point(|&c| c <= target).min(tris.len() - 1);
+                let lo = if i == 0 { 0.0 } else { cdf[i - 1] };
+                let w = (cdf[i] - lo).max(f32::MIN_POSITIVE);
+                let ux = ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+                let t = &tris[i];
+                let b = warp::uniform_triangle(Vec2::new(ux, u.y));
+                let y = t[0] * (1.0 - b.x - b.y) + t[1] * b.x + t[2] * b.y;
+                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+                (y, n)
+            }
+            Emitter::Sphere(s) => {
+                let n = warp::uniform_sphere(u);
+                let y = s.center + n * s.radius;
+                (y, if s.flip { -n } else { n })
+            }
+            Emitter::Disk(d) => (d.point(warp::concentric_disk(u)), d.n),
+        }
+    }
+}
+
+/// For a point outside the (outward-facing) sphere: 1 − cos θmax of the
+/// cone it subtends, computed without cancellation for tiny spheres.
+#[inline]
+pub fn sphere_cone(s: &Sphere, p: Vec3) -> Option<f32> {
+    if s.flip {
+        return None;
+    }
+    let dist2 = (p - s.center).length_squared();
+    let r2 = s.radius * s.radius;
+    if dist2 <= r2 * 1.0001 {
+        return None;
+    }
+    let sin2 = r2 / dist2;
+    // 1 − √(1 − x): exact form x / (1 + √(1 − x)) has no cancellation.
+    Some(sin2 / (1.0 + (1.0 - sin2).max(0.0).sqrt()))
+}
+
+#[inline]
+fn sample_sphere_cone(s: &Sphere, p: Vec3, u: Vec2, le: Vec3) -> Option<LightSample> {
+    let one_minus_cos = sphere_cone(s, p)?;
+    let axis = (s.center - p).normalize();
+    let frame = super::geometry::Frame::new(axis);
+    let wi = frame
+        .to_world(warp::uniform_cone(u, one_minus_cos))
+        .normalize();
+    // Where the direction meets the sphere: the near root; if the cone edge
+    // grazes past it numerically, use the tangent point.
+    let ray = Ray::new(p, wi);
+    let t = s.intersect(&ray).unwrap_or_else(|| (s.center - p).dot(wi));
+    let y = s.center + (ray.at(t) - s.center).normalize() * s.radius;
+    let ny = (y - s.center).normalize();
+    Some(LightSample {
+        wi,
+        li: le,
+        pdf: warp::uniform_cone_pdf(one_minus_cos),
+        delta: false,
+        target: Some(offset_ray_origin(y, ny)),
+    })
+}

@@ -1,0 +1,152 @@
+//! Randomized quasi-Monte Carlo samplers: Halton, Hammersley and Sobol.
+//!
+//! Each is randomized per pixel by Owen scrambling (a random permutation of
+//! the digits at every level, chosen by hashing the digits above it), so each
+//! point is uniformly distributed — estimates stay unbiased and the per-pixel
+//! variance keeps its meaning — while the points of one pixel keep their low
+//! discrepancy.
+
+use super::stratified::{permute, ONE_MINUS_EPS};
+use super::{hash2, hash3, mix64, Sampler};
+
+/// The first 128 primes: the Halton bases of dimensions 0..128. Dimensions
+/// past that reuse the bases with an independent scramble.
+const PRIMES: [u32; 128] = [
+    2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97,
+    101, 103, 107, 109, 113, 127, 131, 137, 139, 149, 151, 157, 163, 167, 173, 179, 181, 191, 193,
+    197, 199, 211, 223, 227, 229, 233, 239, 241, 251, 257, 263, 269, 271, 277, 281, 283, 293, 307,
+    311, 313, 317, 331, 337, 347, 349, 353, 359, 367, 373, 379, 383, 389, 397, 401, 409, 419, 421,
+    431, 433, 439, 443, 449, 457, 461, 463, 467, 479, 487, 491, 499, 503, 509, 521, 523, 541, 547,
+    557, 563, 569, 571, 577, 587, 593, 599, 601, 607, 613, 617, 619, 631, 641, 643, 647, 653, 659,
+    661, 673, 677, 683, 691, 701, 709, 719,
+];
+
+/// The radical inverse of `a` in `base`, Owen-scrambled by `key`: digit k is
+/// permuted by a permutation chosen from the key and the digits below it.
+pub fn owen_radical_inverse(mut a: u64, base: u32, key: u64) -> f32 {
+    let b = base as u64;
+    let inv_base = 1.0 / base as f64;
+    let (mut reversed, mut inv_base_m) = (0u64, 1.0f64);
+    // Enough digits that the remaining ones are below f32 resolution; all of
+    // them are scrambled, even past the last nonzero digit of `a`, so the
+    // point is uniform in its elementary interval.
+    while 1.0 - (b as f64 - 1.0) * inv_base_m < 1.0 && inv_base_m > 1e-9 {
+        let next = a / b;
+        let digit = (a - next * b) as u32;
+        let digit_key = mix64(key ^ reversed);
+        let digit = permute(digit, base, digit_key as u32);
+        reversed = reversed * b + digit as u64;
+        inv_base_m *= inv_base;
+        a = next;
+    }
+    ((reversed as f64 * inv_base_m) as f32).min(ONE_MINUS_EPS)
+}
+
+/// Owen-scrambled Halton points; sample `i` of a pixel is point `i` of the
+/// pixel's own scrambled sequence.
+#[derive(Clone, Debug)]
+pub struct Halton {
+    seed: u64,
+    pixel_key: u64,
+    index: u32,
+}
+
+impl Sampler for Halton {
+    fn new(seed: u64, _spp: u32) -> Self {
+        Halton {
+            seed: mix64(seed ^ 0x4a17_0a),
+            pixel_key: 0,
+            index: 0,
+        }
+    }
+    #[inline]
+    fn start(&mut self, pixel: u32, index: u32) {
+        self.pixel_key = hash2(self.seed, pixel as u64);
+        self.index = index;
+    }
+    #[inline]
+    fn get1(&self, dim: u32) -> f32 {
+        let base = PRIMES[dim as usize % PRIMES.len()];
+        owen_radical_inverse(self.index as u64, base, hash2(self.pixel_key, dim as u64))
+    }
+}
+
+/// Hammersley points for a known sample count N: dimension 0 is i/N
+/// (rotated by a per-pixel random shift), the rest are scrambled radical
+/// inverses in bases 2, 3, 5, …
+#[derive(Clone, Debug)]
+pub struct Hammersley {
+    seed: u64,
+    n: u32,
+    pixel_key: u64,
+    index: u32,
+}
+
+impl Sampler for Hammersley {
+    fn new(seed: u64, spp: u32) -> Self {
+        Hammersley {
+            seed: mix64(seed ^ 0x4a33),
+            n: spp.max(1),
+            pixel_key: 0,
+            index: 0,
+        }
+    }
+    #[inline]
+    fn start(&mut self, pixel: u32, index: u32) {
+        self.pixel_key = hash2(self.seed, pixel as u64);
+        self.index = index;
+    }
+    #[inline]
+    fn get1(&self, dim: u32) -> f32 {
+        // Samples past N start another, independently randomized point set.
+        let round = (self.index / self.n) as u64;
+        let i = self.index % self.n;
+        let key = hash3(self.pixel_key, dim as u64, round);
+        if dim == 0 {
+            let shift = super::bits_to_unit((key >> 32) as u32) as f64;
+            let x = (i as f64 / self.n as f64 + shift).fract();
+            (x as f32).min(ONE_MINUS_EPS)
+        } else {
+            let base = PRIMES[(dim as usize - 1) % PRIMES.len()];
+            owen_radical_inverse(i as u64, base, key)
+        }
+    }
+}
+
+/// Owen-scrambled Sobol points (Burley 2020, the `sobol_burley` crate),
+/// seeded per pixel and padded in 4D sets: each set of four dimensions is a
+/// stratified 4D Sobol point set, independently shuffled from the others.
+#[derive(Clone, Debug)]
+pub struct Sobol {
+    seed: u64,
+    pixel_key: u64,
+    index: u32,
+}
+
+impl Sampler for Sobol {
+    fn new(seed: u64, _spp: u32) -> Self {
+        Sobol {
+            seed: mix64(seed ^ 0x50b0),
+            pixel_key: 0,
+            index: 0,
+        }
+    }
+    #[inline]
+    fn start(&mut self, pixel: u32, index: u32) {
+        self.pixel_key = hash2(self.seed, pixel as u64);
+        self.index = index;
+    }
+    #[inline]
+    fn get1(&self, dim: u32) -> f32 {
+        // sobol_burley holds 2^16 points: beyond that, blocks of 2^16 are
+        // independent randomizations, which keeps the estimate unbiased.
+        let block = (self.index >> 16) as u64;
+        let set = (dim / 4) as u64;
+        let seed = hash3(self.pixel_key, set, block) as u32;
+        sobol_burley::sample(self.index & 0xffff, dim % 4, seed).min(ONE_MINUS_EPS)
+    }
+    #[inline]
+    fn get2(&self, dim: u32) -> glam::Vec2 {
+        glam::Vec2::new(self.get1(dim), self.get1(dim + 1))
+    }
+}

@@ -1,0 +1,136 @@
+//! The render-ready scene: immutable after it is built, shared by `Arc`
+//! between the threads of a render.
+
+use super::accel::{Accel, Hit, Prim};
+use super::camera::Camera;
+use super::geometry::Ray;
+use super::light::Lights;
+use super::material::Material;
+use glam::Vec3;
+
+/// What the surface at a hit belongs to.
+#[derive(Clone, Debug)]
+pub struct Shape {
+    pub material: Option<u32>,
+    /// Index of the light this shape is, if it emits.
+    pub light: Option<u32>,
+    pub emission: Vec3,
+}
+
+/// Per-triangle data needed only after a hit.
+#[derive(Clone, Copy, Debug)]
+pub struct TriInfo {
+    pub shape: u32,
+    /// Indices into [`Scene::normals`] of its vertex normals, when the mesh
+    /// has them.
+    pub normals: Option<[u32; 3]>,
+}
+
+pub struct Scene {
+    pub camera: Camera,
+    pub materials: Vec<Material>,
+    pub shapes: Vec<Shape>,
+    pub tris: Vec<TriInfo>,
+    pub normals: Vec<Vec3>,
+    /// Shape of each sphere and disk, by their index in the accel.
+    pub sphere_shape: Vec<u32>,
+    pub disk_shape: Vec<u32>,
+    pub accel: Accel,
+    pub lights: Lights,
+    /// Centre and radius of the bounding sphere of the geometry.
+    pub bounds_center: Vec3,
+    pub bounds_radius: f32,
+}
+
+/// The surface point a ray hit.
+#[derive(Clone, Copy, Debug)]
+pub struct Interaction {
+    pub p: Vec3,
+    /// Unit geometric normal on the front side (the side that emits and, for
+    /// one-sided materials, reflects).
+    pub ng: Vec3,
+    /// Unit shading normal, on the same side as `ng`.
+    pub ns: Vec3,
+    pub shape: u32,
+    pub t: f32,
+}
+
+impl Scene {
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<Interaction> {
+        let hit = self.accel.intersect(ray)?;
+        Some(self.interaction(ray, &hit))
+    }
+
+    #[inline]
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        self.accel.occluded(ray)
+    }
+
+    fn interaction(&self, ray: &Ray, hit: &Hit) -> Interaction {
+        match &self.accel.prims[hit.prim as usize] {
+            Prim::Tri { p, tri } => {
+                let info = &self.tris[*tri as usize];
+                let b0 = 1.0 - hit.b1 - hit.b2;
+                // The point from barycentrics is more accurate than o + t·d.
+                let pos = p[0] * b0 + p[1] * hit.b1 + p[2] * hit.b2;
+                let ng = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or(Vec3::Z);
+                let ns = match info.normals {
+                    Some(ix) => {
+                        let n = self.normals[ix[0] as usize] * b0
+                            + self.normals[ix[1] as usize] * hit.b1
+                            + self.normals[ix[2] as usize] * hit.b2;
+                        let n = n.normalize_or(ng);
+                        if n.dot(ng) < 0.0 {
+                            -n
+                        } else {
+                            n
+                        }
+                    }
+                    None => ng,
+                };
+                Interaction {
+                    p: pos,
+                    ng,
+                    ns,
+                    shape: info.shape,
+                    t: hit.t,
+                }
+            }
+            Prim::Sphere(i) => {
+                let s = &self.accel.spheres[*i as usize];
+                let (pos, n) = s.surface(ray.at(hit.t));
+                let n = if s.flip { -n } else { n };
+                Interaction {
+                    p: pos,
+                    ng: n,
+                    ns: n,
+                    shape: self.sphere_shape[*i as usize],
+                    t: hit.t,
+                }
+            }
+            Prim::Disk(i) => {
+                let d = &self.accel.disks[*i as usize];
+                let pos = d.project(ray.at(hit.t));
+                Interaction {
+                    p: pos,
+                    ng: d.n,
+                    ns: d.n,
+                    shape: self.disk_shape[*i as usize],
+                    t: hit.t,
+                }
+            }
+        }
+    }
+
+    /// Approximate bytes of scene data held for rendering.
+    pub fn memory_bytes(&self) -> usize {
+        self.accel.memory_bytes()
+            + self.tris.len() * std::mem::size_of::<TriInfo>()
+            + self.normals.len() * std::mem::size_of::<Vec3>()
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+}

@@ -1,0 +1,276 @@
+//! The exact shapes: triangles (every quad, cube and mesh becomes these),
+//! spheres and disks. Each intersects a ray and can be sampled by area.
+
+use super::geometry::Ray;
+use glam::{Affine3A, Vec2, Vec3};
+
+/// Per-ray constants of the watertight ray/triangle test (Woop, Benthin and
+/// Wald, "Watertight Ray/Triangle Intersection", JCGT 2013): the ray is
+/// sheared so that it points down +z, and edges are tested in 2D with the
+/// same arithmetic for the two triangles that share them, so no ray slips
+/// through a shared edge or vertex.
+#[derive(Clone, Copy, Debug)]
+pub struct TriRay {
+    o: Vec3,
+    k: [usize; 3],
+    s: Vec3,
+}
+
+impl TriRay {
+    #[inline]
+    pub fn new(ray: &Ray) -> Self {
+        let a = ray.d.abs();
+        let kz = if a.x > a.y {
+            if a.x > a.z {
+                0
+            } else {
+                2
+            }
+        } else if a.y > a.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if ray.d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let dz = ray.d[kz];
+        TriRay {
+            o: ray.o,
+            k: [kx, ky, kz],
+            s: Vec3::new(ray.d[kx] / dz, ray.d[ky] / dz, 1.0 / dz),
+        }
+    }
+
+    /// Returns (t, b1, b2) for a hit with 0 < t < t_max, barycentrics of p1
+    /// and p2.
+    #[inline(always)]
+    pub fn intersect(&self, p: &[Vec3; 3], t_max: f32) -> Option<(f32, f32, f32)> {
+        let [kx, ky, kz] = self.k;
+        let a = p[0] - self.o;
+        let b = p[1] - self.o;
+        let c = p[2] - self.o;
+        let (ax, ay) = (a[kx] - self.s.x * a[kz], a[ky] - self.s.y * a[kz]);
+        let (bx, by) = (b[kx] - self.s.x * b[kz], b[ky] - self.s.y * b[kz]);
+        let (cx, cy) = (c[kx] - self.s.x * c[kz], c[ky] - self.s.y * c[kz]);
+        let mut u = cx * by - cy * bx;
+        let mut v = ax * cy - ay * cx;
+        let mut w = bx * ay - by * ax;
+        if u == 0.0 || v == 0.0 || w == 0.0 {
+            // Exactly on an edge in f32: decide in f64, as the paper does.
+            let (ax, ay, bx, by, cx, cy) = (
+                ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64,
+            );
+            u = (cx * by - cy * bx) as f32;
+            v = (ax * cy - ay * cx) as f32;
+            w = (bx * ay - by * ax) as f32;
+        }
+        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+            return None;
+        }
+        let det = u + v + w;
+        if det == 0.0 {
+            return None;
+        }
+        let (az, bz, cz) = (self.s.z * a[kz], self.s.z * b[kz], self.s.z * c[kz]);
+        let t_scaled = u * az + v * bz + w * cz;
+        let sign = det.signum();
+        let ts = t_scaled * sign;
+        let dets = det * sign;
+        if ts <= 0.0 || ts >= t_max * dets {
+            return None;
+        }
+        let inv = 1.0 / det;
+        Some((t_scaled * inv, v * inv, w * inv))
+    }
+}
+
+/// A sphere; `flip` makes its inside the front.
+#[derive(Clone, Copy, Debug)]
+pub struct Sphere {
+    pub center: Vec3,
+    pub radius: f32,
+    pub flip: bool,
+}
+
+impl Sphere {
+    /// The nearest hit with 0 < t < t_max.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<f32> {
+        // Numerically careful form (Haines et al., "Precision Improvements
+        // for Ray/Sphere Intersection", Ray Tracing Gems ch. 7).
+        let f = ray.o - self.center;
+        let a = ray.d.length_squared();
+        let bh = f.dot(ray.d);
+        let r2 = self.radius * self.radius;
+        let l = f - (bh / a) * ray.d;
+        let disc = a * (r2 - l.length_squared());
+        if disc < 0.0 {
+            return None;
+        }
+        let c = f.length_squared() - r2;
+        let q = -(bh + disc.sqrt().copysign(bh));
+        let (mut t0, mut t1) = (c / q, q / a);
+        if t0 > t1 {
+            std::mem::swap(&mut t0, &mut t1);
+        }
+        if t0 > 0.0 && t0 < ray.t_max {
+            Some(t0)
+        } else if t1 > 0.0 && t1 < ray.t_max {
+            Some(t1)
+        } else {
+            None
+        }
+    }
+
+    /// Outward normal (before flipping) at a point near the surface, and the
+    /// point projected back onto the surface.
+    #[inline]
+    pub fn surface(&self, p: Vec3) -> (Vec3, Vec3) {
+        let n = (p - self.center).normalize_or(Vec3::Z);
+        (self.center + n * self.radius, n)
+    }
+
+    pub fn area(&self) -> f32 {
+        4.0 * std::f32::consts::PI * self.radius * self.radius
+    }
+}
+
+/// The unit disk in z = 0 under an affine transform (an ellipse in general).
+#[derive(Clone, Copy, Debug)]
+pub struct Disk {
+    pub to_world: Affine3A,
+    pub to_local: Affine3A,
+    /// World-space normal (inverse transpose of +z), unit length.
+    pub n: Vec3,
+    pub area: f32,
+}
+
+impl Disk {
+    pub fn new(to_world: Affine3A) -> Self {
+        let to_local = to_world.inverse();
+        let m = to_world.matrix3;
+        let n = (to_local.matrix3.transpose() * glam::Vec3A::Z).normalize();
+        let area = std::f32::consts::PI * m.x_axis.cross(m.y_axis).length();
+        Disk {
+            to_world,
+            to_local,
+            n: n.into(),
+            area,
+        }
+    }
+
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<f32> {
+        let o = self.to_local.transform_point3(ray.o);
+        let d = self.to_local.transform_vector3(ray.d);
+        if d.z == 0.0 {
+            return None;
+        }
+        let t = -o.z / d.z;
+        if !(t > 0.0 && t < ray.t_max) {
+            return None;
+        }
+        let x = o.x + t * d.x;
+        let y = o.y + t * d.y;
+        (x * x + y * y <= 1.0).then_some(t)
+    }
+
+    /// A point on the disk from a point of the unit disk.
+    #[inline]
+    pub fn point(&self, uv: Vec2) -> Vec3 {
+        self.to_world.transform_point3(Vec3::new(uv.x, uv.y, 0.0))
+    }
+
+    /// The hit point recomputed on the disk's plane, from the local point.
+    #[inline]
+    pub fn project(&self, p: Vec3) -> Vec3 {
+        let l = self.to_local.transform_point3(p);
+        self.point(Vec2::new(l.x, l.y))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn watertight_at_shared_edges_and_vertices() {
+        // Two triangles sharing the diagonal of the unit square; rays aimed
+        // exactly at the diagonal and at the shared vertices hit one of them.
+        let a = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+        ];
+        let b = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        let mut rng = crate::render::sampler::Pcg::new(3);
+        for i in 0..10_000 {
+            let s = if i < 2 { i as f32 } else { rng.next_f32() };
+            let target = Vec3::new(s, s, 0.0);
+            let o = Vec3::new(rng.next_f32() * 4.0 - 2.0, rng.next_f32() * 4.0 - 2.0, 3.0);
+            let ray = Ray::new(o, target - o);
+            let tr = TriRay::new(&ray);
+            let hit = tr.intersect(&a, f32::INFINITY).is_some()
+                || tr.intersect(&b, f32::INFINITY).is_some();
+            assert!(hit, "ray through {target:?} from {o:?} slipped through");
+        }
+    }
+
+    #[test]
+    fn triangle_barycentrics() {
+        let p = [Vec3::ZERO, Vec3::X, Vec3::Y];
+        let ray = Ray::new(Vec3::new(0.25, 0.5, 1.0), -Vec3::Z);
+        let (t, b1, b2) = TriRay::new(&ray).intersect(&p, f32::INFINITY).unwrap();
+        assert!((t - 1.0).abs() < 1e-6 && (b1 - 0.25).abs() < 1e-6 && (b2 - 0.5).abs() < 1e-6);
+        // Behind the origin and beyond t_max are misses.
+        assert!(
+            TriRay::new(&Ray::new(Vec3::new(0.25, 0.25, -1.0), -Vec3::Z))
+                .intersect(&p, 10.0)
+                .is_none()
+        );
+        assert!(TriRay::new(&ray).intersect(&p, 0.5).is_none());
+    }
+
+    #[test]
+    fn sphere_hits_inside_and_outside() {
+        let s = Sphere {
+            center: Vec3::new(1.0, 2.0, 3.0),
+            radius: 0.5,
+            flip: false,
+        };
+        let t = s
+            .intersect(&Ray::new(Vec3::new(1.0, 2.0, 10.0), -Vec3::Z))
+            .unwrap();
+        assert!((t - 6.5).abs() < 1e-5);
+        let t = s.intersect(&Ray::new(s.center, Vec3::X)).unwrap();
+        assert!((t - 0.5).abs() < 1e-6);
+        assert!(s
+            .intersect(&Ray::new(Vec3::new(1.0, 2.0, 10.0), Vec3::Z))
+            .is_none());
+    }
+
+    #[test]
+    fn disk_area_and_hits() {
+        let m = Affine3A::from_scale_rotation_translation(
+            Vec3::new(2.0, 3.0, 1.0),
+            glam::Quat::IDENTITY,
+            Vec3::new(0.0, 0.0, 1.0),
+        );
+        let d = Disk::new(m);
+        assert!((d.area - 6.0 * std::f32::consts::PI).abs() < 1e-4);
+        assert!((d.n - Vec3::Z).length() < 1e-6);
+        assert!(d
+            .intersect(&Ray::new(Vec3::new(1.9, 0.0, 5.0), -Vec3::Z))
+            .is_some());
+        assert!(d
+            .intersect(&Ray::new(Vec3::new(2.1, 0.0, 5.0), -Vec3::Z))
+            .is_none());
+    }
+}

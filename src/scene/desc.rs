@@ -1,0 +1,415 @@
+//! Serde types of the scene JSON, and the checks that need no building.
+
+use super::transform::parse_transform;
+use super::SceneError;
+use glam::{DMat4, DVec3};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneDesc {
+    pub camera: CameraDesc,
+    #[serde(default)]
+    pub materials: BTreeMap<String, MaterialDesc>,
+    #[serde(default)]
+    pub shapes: Vec<ShapeDesc>,
+    #[serde(default)]
+    pub lights: Vec<LightDesc>,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraType {
+    Perspective,
+    Orthographic,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDesc {
+    #[serde(rename = "type")]
+    pub kind: CameraType,
+    pub from: [f64; 3],
+    pub to: [f64; 3],
+    #[serde(default = "default_up")]
+    pub up: [f64; 3],
+    /// Perspective: vertical field of view in degrees.
+    pub fov: Option<f64>,
+    /// Orthographic: width and height of the view in world units.
+    pub extent: Option<[f64; 2]>,
+    #[serde(default = "default_resolution")]
+    pub resolution: [u32; 2],
+}
+
+fn default_up() -> [f64; 3] {
+    [0.0, 1.0, 0.0]
+}
+fn default_resolution() -> [u32; 2] {
+    [256, 256]
+}
+
+/// A linear RGB colour: `[r, g, b]` or one number for grey.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(untagged, expecting = "a colour: [r, g, b] or one number")]
+pub enum Color {
+    Grey(f64),
+    Rgb([f64; 3]),
+}
+
+impl Color {
+    pub fn rgb(self) -> [f64; 3] {
+        match self {
+            Color::Grey(v) => [v; 3],
+            Color::Rgb(c) => c,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum MaterialDesc {
+    Diffuse(DiffuseDesc),
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffuseDesc {
+    pub albedo: Color,
+}
+
+/// The fields every shape has.
+#[derive(Clone, Debug, Deserialize, Serialize, Default)]
+pub struct Surface {
+    pub material: Option<String>,
+    pub emission: Option<Color>,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BasicShape {
+    pub material: Option<String>,
+    pub emission: Option<Color>,
+    #[serde(default)]
+    pub transform: Option<serde_json::Value>,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereShape {
+    pub material: Option<String>,
+    pub emission: Option<Color>,
+    pub center: [f64; 3],
+    pub radius: f64,
+    #[serde(default)]
+    pub flip_normals: bool,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshShape {
+    pub material: Option<String>,
+    pub emission: Option<Color>,
+    pub positions: Vec<[f64; 3]>,
+    pub indices: Vec<[u32; 3]>,
+    pub normals: Option<Vec<[f64; 3]>>,
+    #[serde(default)]
+    pub transform: Option<serde_json::Value>,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GltfShape {
+    pub file: String,
+    pub material: Option<String>,
+    pub emission: Option<Color>,
+    #[serde(default)]
+    pub transform: Option<serde_json::Value>,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum ShapeDesc {
+    Quad(BasicShape),
+    Cube(BasicShape),
+    Disk(BasicShape),
+    Sphere(SphereShape),
+    Mesh(MeshShape),
+    Gltf(GltfShape),
+}
+
+impl ShapeDesc {
+    pub fn surface(&self) -> Surface {
+        let (material, emission) = match self {
+            ShapeDesc::Quad(s) | ShapeDesc::Cube(s) | ShapeDesc::Disk(s) => {
+                (&s.material, s.emission)
+            }
+            ShapeDesc::Sphere(s) => (&s.material, s.emission),
+            ShapeDesc::Mesh(s) => (&s.material, s.emission),
+            ShapeDesc::Gltf(s) => (&s.material, s.emission),
+        };
+        Surface {
+            material: material.clone(),
+            emission,
+        }
+    }
+
+    pub fn transform_value(&self) -> Option<&serde_json::Value> {
+        match self {
+            ShapeDesc::Quad(s) | ShapeDesc::Cube(s) | ShapeDesc::Disk(s) => s.transform.as_ref(),
+            ShapeDesc::Mesh(s) => s.transform.as_ref(),
+            ShapeDesc::Gltf(s) => s.transform.as_ref(),
+            ShapeDesc::Sphere(_) => None,
+        }
+    }
+
+    /// The shape's transform (identity when absent), checked.
+    pub fn transform(&self, path: &str) -> Result<DMat4, SceneError> {
+        match self.transform_value() {
+            Some(v) => parse_transform(v, &format!("{path}/transform")),
+            None => Ok(DMat4::IDENTITY),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum LightDesc {
+    Point(PointLightDesc),
+    Environment(EnvironmentDesc),
+}
+
+/// A point light; intensity in W/sr.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointLightDesc {
+    pub position: [f64; 3],
+    pub intensity: Color,
+}
+
+/// Constant radiance from every direction that escapes the scene.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvironmentDesc {
+    pub radiance: Color,
+}
+
+fn finite3(v: [f64; 3], path: &str) -> Result<DVec3, SceneError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(DVec3::from_array(v))
+    } else {
+        Err(SceneError::invalid(path, "must be finite numbers"))
+    }
+}
+
+fn color(c: Color, path: &str, what: &str) -> Result<[f64; 3], SceneError> {
+    let rgb = c.rgb();
+    if rgb.iter().any(|x| !x.is_finite() || *x < 0.0) {
+        return Err(SceneError::invalid(
+            path,
+            format!("{what} must be finite and non-negative"),
+        ));
+    }
+    Ok(rgb)
+}
+
+impl SceneDesc {
+    /// Checks everything that can be checked without building geometry.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        self.validate_camera()?;
+        for (name, m) in &self.materials {
+            let path = format!("/materials/{}", name.replace('~', "~0").replace('/', "~1"));
+            match m {
+                MaterialDesc::Diffuse(DiffuseDesc { albedo }) => {
+                    let a = color(*albedo, &format!("{path}/albedo"), "albedo")?;
+                    if a.iter().any(|&x| x > 1.0) {
+                        return Err(SceneError::invalid(
+                            format!("{path}/albedo"),
+                            "albedo must be at most 1 (a diffuse surface cannot reflect more than it receives)",
+                        ));
+                    }
+                }
+            }
+        }
+        for (i, shape) in self.shapes.iter().enumerate() {
+            let path = format!("/shapes/{i}");
+            let surface = shape.surface();
+            if let Some(name) = &surface.material {
+                if !self.materials.contains_key(name) {
+                    let known: Vec<&str> = self.materials.keys().map(|s| s.as_str()).collect();
+                    return Err(SceneError::invalid(
+                        format!("{path}/material"),
+                        format!(
+                            "no material named {name:?} (materials: {})",
+                            if known.is_empty() {
+                                "none".into()
+                            } else {
+                                known.join(", ")
+                            }
+                        ),
+                    ));
+                }
+            }
+            if let Some(e) = surface.emission {
+                color(e, &format!("{path}/emission"), "emission")?;
+            }
+            shape.transform(&path)?;
+            match shape {
+                ShapeDesc::Sphere(s) => {
+                    finite3(s.center, &format!("{path}/center"))?;
+                    if !(s.radius.is_finite() && s.radius > 0.0) {
+                        return Err(SceneError::invalid(
+                            format!("{path}/radius"),
+                            format!("radius must be positive, got {}", s.radius),
+                        ));
+                    }
+                }
+                ShapeDesc::Mesh(m) => {
+                    for (j, p) in m.positions.iter().enumerate() {
+                        finite3(*p, &format!("{path}/positions/{j}"))?;
+                    }
+                    let n = m.positions.len() as u32;
+                    for (j, t) in m.indices.iter().enumerate() {
+                        for (k, &ix) in t.iter().enumerate() {
+                            if ix >= n {
+                                return Err(SceneError::invalid(
+                                    format!("{path}/indices/{j}/{k}"),
+                                    format!(
+                                        "index {ix} is out of range: the mesh has {n} positions"
+                                    ),
+                                ));
+                            }
+                        }
+                    }
+                    if let Some(normals) = &m.normals {
+                        if normals.len() != m.positions.len() {
+                            return Err(SceneError::invalid(
+                                format!("{path}/normals"),
+                                format!(
+                                    "{} normals for {} positions: give one per position",
+                                    normals.len(),
+                                    n
+                                ),
+                            ));
+                        }
+                        for (j, v) in normals.iter().enumerate() {
+                            finite3(*v, &format!("{path}/normals/{j}"))?;
+                        }
+                    }
+                }
+                ShapeDesc::Gltf(_) => {
+                    return Err(SceneError::unsupported(
+                        format!("{path}/type"),
+                        "gltf shapes are not supported yet",
+                    ));
+                }
+                ShapeDesc::Quad(_) | ShapeDesc::Cube(_) | ShapeDesc::Disk(_) => {}
+            }
+        }
+        let mut envs = 0;
+        for (i, light) in self.lights.iter().enumerate() {
+            let path = format!("/lights/{i}");
+            match light {
+                LightDesc::Point(PointLightDesc {
+                    position,
+                    intensity,
+                }) => {
+                    finite3(*position, &format!("{path}/position"))?;
+                    color(*intensity, &format!("{path}/intensity"), "intensity")?;
+                }
+                LightDesc::Environment(EnvironmentDesc { radiance }) => {
+                    color(*radiance, &format!("{path}/radiance"), "radiance")?;
+                    envs += 1;
+                    if envs > 1 {
+                        return Err(SceneError::invalid(
+                            path,
+                            "only one environment light is allowed",
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_camera(&self) -> Result<(), SceneError> {
+        let c = &self.camera;
+        let from = finite3(c.from, "/camera/from")?;
+        let to = finite3(c.to, "/camera/to")?;
+        let up = finite3(c.up, "/camera/up")?;
+        let forward = to - from;
+        if forward.length() <= 1e-12 * from.length().max(to.length()).max(f64::MIN_POSITIVE)
+            || forward.length() == 0.0
+        {
+            return Err(SceneError::invalid(
+                "/camera/to",
+                "camera `to` must differ from `from`",
+            ));
+        }
+        if up.length() == 0.0 || forward.normalize().cross(up.normalize()).length() < 1e-6 {
+            return Err(SceneError::invalid(
+                "/camera/up",
+                "camera `up` must not be zero or parallel to the view direction",
+            ));
+        }
+        let [w, h] = c.resolution;
+        if w == 0 || h == 0 {
+            return Err(SceneError::invalid(
+                "/camera/resolution",
+                format!("resolution must be positive, got [{w}, {h}]"),
+            ));
+        }
+        match c.kind {
+            CameraType::Perspective => {
+                if c.extent.is_some() {
+                    return Err(SceneError::invalid(
+                        "/camera/extent",
+                        "extent is for orthographic cameras; a perspective camera takes fov",
+                    ));
+                }
+                let Some(fov) = c.fov else {
+                    return Err(SceneError::invalid(
+                        "/camera",
+                        "a perspective camera needs fov (vertical field of view, degrees)",
+                    ));
+                };
+                if !(fov.is_finite() && fov > 0.0 && fov < 180.0) {
+                    return Err(SceneError::invalid(
+                        "/camera/fov",
+                        format!("fov must be between 0 and 180 degrees, got {fov}"),
+                    ));
+                }
+            }
+            CameraType::Orthographic => {
+                if c.fov.is_some() {
+                    return Err(SceneError::invalid(
+                        "/camera/fov",
+                        "fov is for perspective cameras; an orthographic camera takes extent",
+                    ));
+                }
+                let Some([ew, eh]) = c.extent else {
+                    return Err(SceneError::invalid(
+                        "/camera",
+                        "an orthographic camera needs extent ([width, height] in world units)",
+                    ));
+                };
+                if !(ew.is_finite() && eh.is_finite() && ew > 0.0 && eh > 0.0) {
+                    return Err(SceneError::invalid(
+                        "/camera/extent",
+                        "extent must be positive",
+                    ));
+                }
+                let (a, b) = (ew / eh, w as f64 / h as f64);
+                if ((a - b) / b).abs() > 1e-3 {
+                    return Err(SceneError::invalid(
+                        "/camera/extent",
+                        format!(
+                            "extent {ew}×{eh} does not have the resolution's aspect ratio {w}:{h}"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
