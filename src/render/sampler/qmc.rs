@@ -22,18 +22,22 @@ const PRIMES: [u32; 128] = [
 ];
 
 /// The radical inverse of `a` in `base`, Owen-scrambled by `key`: digit k is
-/// permuted by a permutation chosen from the key and the digits below it.
+/// permuted by a permutation chosen from the key, the level k and the digits
+/// below it — one independent permutation per node of the digit tree. (The
+/// level matters: without it the prefixes 0 and 00 share a permutation, and a
+/// run of zero digits maps to zero at every level.)
 pub fn owen_radical_inverse(mut a: u64, base: u32, key: u64) -> f32 {
     let b = base as u64;
     let inv_base = 1.0 / base as f64;
-    let (mut reversed, mut inv_base_m) = (0u64, 1.0f64);
+    let (mut reversed, mut inv_base_m, mut level) = (0u64, 1.0f64, 0u64);
     // Enough digits that the remaining ones are below f32 resolution; all of
     // them are scrambled, even past the last nonzero digit of `a`, so the
     // point is uniform in its elementary interval.
     while 1.0 - (b as f64 - 1.0) * inv_base_m < 1.0 && inv_base_m > 1e-9 {
         let next = a / b;
         let digit = (a - next * b) as u32;
-        let digit_key = mix64(key ^ reversed);
+        let digit_key = hash3(key, reversed, level);
+        level += 1;
         let digit = permute(digit, base, digit_key as u32);
         reversed = reversed * b + digit as u64;
         inv_base_m *= inv_base;
