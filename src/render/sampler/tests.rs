@@ -26,3 +26,124 @@ fn same_inputs_same_values() {
     check::<Hammersley>();
     check::<Sobol>();
 }
+
+/// The first `n` points of (dim, dim + 1) for one pixel.
+fn points<S: Sampler>(seed: u64, n: u32, pixel: u32, dim: u32) -> Vec<glam::Vec2> {
+    let mut s = S::new(seed, n);
+    (0..n)
+        .map(|i| {
+            s.start(pixel, i);
+            s.get2(dim)
+        })
+        .collect()
+}
+
+#[test]
+fn sobol_pairs_are_0_2_nets() {
+    // Every elementary interval of area 2^-m (2^a × 2^b cells, a + b = m)
+    // holds exactly one of the first 2^m points, in the pixel dimensions and
+    // in the first pair of every 4D set, for any pixel.
+    for m in [4u32, 6, 8, 10] {
+        let n = 1u32 << m;
+        for pixel in [0u32, 5, 1234] {
+            for dim in [
+                dims::PIXEL,
+                dims::light_point(0),
+                dims::light_point(1),
+                dims::light_point(3),
+            ] {
+                let pts = points::<Sobol>(9, n, pixel, dim);
+                for a in 0..=m {
+                    let (nx, ny) = (1u32 << a, 1u32 << (m - a));
+                    let mut seen = vec![0u8; n as usize];
+                    for p in &pts {
+                        let cx = (p.x * nx as f32) as u32;
+                        let cy = (p.y * ny as f32) as u32;
+                        seen[(cy * nx + cx) as usize] += 1;
+                    }
+                    assert!(
+                        seen.iter().all(|&c| c == 1),
+                        "m {m} pixel {pixel} dim {dim}: {nx}×{ny} cells"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn stratified_puts_one_point_per_stratum() {
+    for grid in [4u32, 8, 16] {
+        let n = grid * grid;
+        for pixel in [0u32, 77] {
+            for dim in [dims::PIXEL, dims::direction(2)] {
+                let pts = points::<Stratified>(3, n, pixel, dim);
+                let mut seen = vec![0u8; n as usize];
+                for p in &pts {
+                    seen[((p.y * grid as f32) as u32 * grid + (p.x * grid as f32) as u32)
+                        as usize] += 1;
+                }
+                assert!(seen.iter().all(|&c| c == 1), "grid {grid} dim {dim}");
+            }
+            // A single dimension has n strata of its own.
+            let mut s = Stratified::new(3, n);
+            let mut seen = vec![0u8; n as usize];
+            for i in 0..n {
+                s.start(pixel, i);
+                seen[(s.get1(dims::roulette(1)) * n as f32) as usize] += 1;
+            }
+            assert!(seen.iter().all(|&c| c == 1), "1D, grid {grid}");
+        }
+    }
+}
+
+#[test]
+fn hammersley_first_dimension_is_evenly_spaced() {
+    let n = 64u32;
+    let mut s = Hammersley::new(5, n);
+    let mut seen = vec![0u8; n as usize];
+    for i in 0..n {
+        s.start(12, i);
+        seen[(s.get1(0) * n as f32) as usize] += 1;
+    }
+    assert!(seen.iter().all(|&c| c == 1));
+}
+
+/// L2-star discrepancy of a 2D point set (Warnock's formula).
+fn l2_star(pts: &[glam::Vec2]) -> f64 {
+    let n = pts.len() as f64;
+    let p: Vec<(f64, f64)> = pts.iter().map(|p| (p.x as f64, p.y as f64)).collect();
+    let a: f64 = p.iter().map(|&(x, y)| (1.0 - x * x) * (1.0 - y * y)).sum();
+    let mut b = 0.0;
+    for &(xi, yi) in &p {
+        for &(xj, yj) in &p {
+            b += (1.0 - xi.max(xj)) * (1.0 - yi.max(yj));
+        }
+    }
+    (1.0 / 9.0 - a / (2.0 * n) + b / (n * n)).max(0.0).sqrt()
+}
+
+#[test]
+fn low_discrepancy_beats_independent_points() {
+    // Averaged over pixels, in the pixel dimensions and in a bounce's
+    // direction dimensions, at 256 and 1024 points.
+    for n in [256u32, 1024] {
+        for dim in [dims::PIXEL, dims::direction(0)] {
+            let avg = |f: &dyn Fn(u32) -> Vec<glam::Vec2>| {
+                (0..4).map(|px| l2_star(&f(px))).sum::<f64>() / 4.0
+            };
+            let independent = avg(&|px| points::<Independent>(1, n, px, dim));
+            for (name, d) in [
+                ("stratified", avg(&|px| points::<Stratified>(1, n, px, dim))),
+                ("halton", avg(&|px| points::<Halton>(1, n, px, dim))),
+                ("hammersley", avg(&|px| points::<Hammersley>(1, n, px, dim))),
+                ("sobol", avg(&|px| points::<Sobol>(1, n, px, dim))),
+            ] {
+                assert!(
+                    d < 0.5 * independent,
+                    "{name} at n = {n}, dim {dim}: L2* {d:.2e} vs independent {independent:.2e}"
+                );
+            }
+        }
+    }
+}
