@@ -1,9 +1,13 @@
-//! The acceleration structure: one obvhs CWBVH over every primitive —
-//! triangles and the analytic spheres and disks — with closest-hit and
-//! shadow (any-hit) queries.
+//! The acceleration structure, with closest-hit and shadow (any-hit)
+//! queries over every primitive — triangles and the analytic spheres and
+//! disks.
 //!
-//! Primitives are stored in BVH order with the triangle vertices inline, so a
-//! leaf test touches one cache line per triangle and no index table.
+//! A scene of a few dozen triangles (a Cornell box) is not worth a tree: its
+//! triangles are tested eight at a time straight from a structure-of-arrays
+//! list (`Flat`). Larger scenes get one obvhs CWBVH, with primitives stored
+//! in BVH order and triangle vertices inline, so a leaf test touches one
+//! cache line per triangle and no index table. Both use the same watertight
+//! test (Woop et al. 2013), so they find the same hits.
 
 use super::geometry::Ray;
 use super::shape::{Disk, Sphere, TriRay};
@@ -11,6 +15,12 @@ use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::cwbvh::CwBvh;
 use obvhs::BvhBuildParams;
+use wide::f32x8;
+
+/// Scenes with at most this many triangles (and few analytic shapes) are
+/// tested as a flat list.
+pub const FLAT_MAX_TRIANGLES: usize = 64;
+const FLAT_MAX_ANALYTIC: usize = 4;
 
 /// One primitive of the BVH.
 #[derive(Clone, Copy, Debug)]
@@ -35,10 +45,133 @@ pub struct Hit {
 }
 
 pub struct Accel {
-    bvh: Option<CwBvh>,
+    index: Index,
     pub prims: Vec<Prim>,
     pub spheres: Vec<Sphere>,
     pub disks: Vec<Disk>,
+}
+
+enum Index {
+    Empty,
+    Flat(Flat),
+    Bvh(CwBvh),
+}
+
+/// Eight triangles, structure of arrays: `v[vertex][axis]`.
+#[derive(Clone, Copy)]
+struct TriChunk {
+    v: [[f32x8; 3]; 3],
+}
+
+/// What one chunk test found, per lane.
+struct LaneHits {
+    /// Lanes hit with 0 < t < t_max.
+    hits: u32,
+    /// Lanes with an edge function exactly zero, left to the scalar test.
+    on_edge: u32,
+    t: [f32; 8],
+    b1: [f32; 8],
+    b2: [f32; 8],
+}
+
+impl TriChunk {
+    /// The watertight test of [`TriRay::intersect`], eight lanes at once,
+    /// with the same arithmetic.
+    #[inline(always)]
+    fn test(&self, tr: &TriRay, t_max: f32) -> LaneHits {
+        let [kx, ky, kz] = tr.k;
+        let (ox, oy, oz) = (
+            f32x8::splat(tr.o[kx]),
+            f32x8::splat(tr.o[ky]),
+            f32x8::splat(tr.o[kz]),
+        );
+        let (sx, sy, sz) = (
+            f32x8::splat(tr.s.x),
+            f32x8::splat(tr.s.y),
+            f32x8::splat(tr.s.z),
+        );
+        let rel = |v: &[f32x8; 3]| {
+            let (x, y, z) = (v[kx] - ox, v[ky] - oy, v[kz] - oz);
+            (x - sx * z, y - sy * z, sz * z)
+        };
+        let (ax, ay, az) = rel(&self.v[0]);
+        let (bx, by, bz) = rel(&self.v[1]);
+        let (cx, cy, cz) = rel(&self.v[2]);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let zero = f32x8::ZERO;
+        let on_edge = u.simd_eq(zero) | v.simd_eq(zero) | w.simd_eq(zero);
+        let neg = u.simd_lt(zero) | v.simd_lt(zero) | w.simd_lt(zero);
+        let pos = u.simd_gt(zero) | v.simd_gt(zero) | w.simd_gt(zero);
+        let det = u + v + w;
+        let t = (u * az + v * bz + w * cz) / det;
+        let inside = !(neg & pos) & !on_edge & !det.simd_eq(zero);
+        let ok = inside & t.simd_gt(zero) & t.simd_lt(f32x8::splat(t_max));
+        let hits = ok.to_bitmask();
+        let (b1, b2) = if hits != 0 {
+            ((v / det).to_array(), (w / det).to_array())
+        } else {
+            ([0.0; 8], [0.0; 8])
+        };
+        LaneHits {
+            hits,
+            on_edge: on_edge.to_bitmask() & !(neg & pos).to_bitmask(),
+            t: t.to_array(),
+            b1,
+            b2,
+        }
+    }
+}
+
+/// All triangles in chunks of eight (the last padded by repeating a
+/// triangle), and the analytic primitives.
+struct Flat {
+    chunks: Vec<TriChunk>,
+    /// Prim index of each lane.
+    lanes: Vec<u32>,
+    analytic: Vec<u32>,
+}
+
+impl Flat {
+    fn new(prims: &[Prim]) -> Self {
+        let tris: Vec<(u32, [Vec3; 3])> = prims
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| match p {
+                Prim::Tri { p, .. } => Some((i as u32, *p)),
+                _ => None,
+            })
+            .collect();
+        let analytic = prims
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| !matches!(p, Prim::Tri { .. }))
+            .map(|(i, _)| i as u32)
+            .collect();
+        let mut chunks = Vec::new();
+        let mut lanes = Vec::new();
+        for group in tris.chunks(8) {
+            let mut arr = [[[0.0f32; 8]; 3]; 3];
+            for l in 0..8 {
+                let (i, p) = group[l.min(group.len() - 1)];
+                lanes.push(i);
+                for (vtx, q) in p.iter().enumerate() {
+                    arr[vtx][0][l] = q.x;
+                    arr[vtx][1][l] = q.y;
+                    arr[vtx][2][l] = q.z;
+                }
+            }
+            chunks.push(TriChunk {
+                v: arr.map(|vtx| vtx.map(f32x8::from)),
+            });
+        }
+        Flat {
+            chunks,
+            lanes,
+            analytic,
+        }
+    }
 }
 
 struct Bounded(Aabb);
@@ -53,7 +186,20 @@ impl Accel {
     pub fn build(prims: Vec<Prim>, spheres: Vec<Sphere>, disks: Vec<Disk>) -> Self {
         if prims.is_empty() {
             return Accel {
-                bvh: None,
+                index: Index::Empty,
+                prims,
+                spheres,
+                disks,
+            };
+        }
+        let tris = prims
+            .iter()
+            .filter(|p| matches!(p, Prim::Tri { .. }))
+            .count();
+        if tris <= FLAT_MAX_TRIANGLES && prims.len() - tris <= FLAT_MAX_ANALYTIC {
+            let flat = Flat::new(&prims);
+            return Accel {
+                index: Index::Flat(flat),
                 prims,
                 spheres,
                 disks,
@@ -74,7 +220,7 @@ impl Accel {
             .map(|&i| prims[i as usize])
             .collect();
         Accel {
-            bvh: Some(bvh),
+            index: Index::Bvh(bvh),
             prims: ordered,
             spheres,
             disks,
@@ -84,7 +230,11 @@ impl Accel {
     /// The closest hit along the ray, if any.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        let bvh = self.bvh.as_ref()?;
+        let bvh = match &self.index {
+            Index::Empty => return None,
+            Index::Flat(f) => return self.flat_intersect(f, ray),
+            Index::Bvh(b) => b,
+        };
         let tr = TriRay::new(ray);
         let oray = obvhs::ray::Ray::new(Vec3A::from(ray.o), Vec3A::from(ray.d), 0.0, ray.t_max);
         let mut best = Hit {
@@ -129,8 +279,10 @@ impl Accel {
     /// Whether anything blocks the ray before `ray.t_max`.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        let Some(bvh) = self.bvh.as_ref() else {
-            return false;
+        let bvh = match &self.index {
+            Index::Empty => return false,
+            Index::Flat(f) => return self.flat_occluded(f, ray),
+            Index::Bvh(b) => b,
         };
         let tr = TriRay::new(ray);
         let oray = obvhs::ray::Ray::new(Vec3A::from(ray.o), Vec3A::from(ray.d), 0.0, ray.t_max);
@@ -157,12 +309,96 @@ impl Accel {
         }
     }
 
-    /// Bytes held by the BVH and the primitive array.
+    /// Bytes held by the index and the primitive array.
     pub fn memory_bytes(&self) -> usize {
-        let bvh = self.bvh.as_ref().map_or(0, |b| {
-            b.nodes.len() * std::mem::size_of_val(&b.nodes[0]) + b.primitive_indices.len() * 4
-        });
-        bvh + self.prims.len() * std::mem::size_of::<Prim>()
+        let index = match &self.index {
+            Index::Empty => 0,
+            Index::Flat(f) => f.chunks.len() * std::mem::size_of::<TriChunk>() + f.lanes.len() * 4,
+            Index::Bvh(b) => {
+                b.nodes.len() * std::mem::size_of_val(&b.nodes[0]) + b.primitive_indices.len() * 4
+            }
+        };
+        index + self.prims.len() * std::mem::size_of::<Prim>()
+    }
+
+    /// Whether the scene is small enough to be tested as a flat list.
+    pub fn is_flat(&self) -> bool {
+        matches!(self.index, Index::Flat(_))
+    }
+
+    #[inline]
+    fn flat_intersect(&self, f: &Flat, ray: &Ray) -> Option<Hit> {
+        let tr = TriRay::new(ray);
+        let mut best = Hit {
+            t: ray.t_max,
+            prim: u32::MAX,
+            b1: 0.0,
+            b2: 0.0,
+        };
+        for (ci, chunk) in f.chunks.iter().enumerate() {
+            let lanes = chunk.test(&tr, best.t);
+            let mut hits = lanes.hits;
+            while hits != 0 {
+                let l = hits.trailing_zeros() as usize;
+                hits &= hits - 1;
+                if lanes.t[l] < best.t {
+                    best = Hit {
+                        t: lanes.t[l],
+                        prim: f.lanes[ci * 8 + l],
+                        b1: lanes.b1[l],
+                        b2: lanes.b2[l],
+                    };
+                }
+            }
+            // Exactly on an edge in f32: the scalar test decides in f64.
+            let mut edge = lanes.on_edge;
+            while edge != 0 {
+                let l = edge.trailing_zeros() as usize;
+                edge &= edge - 1;
+                let prim = f.lanes[ci * 8 + l];
+                if let Prim::Tri { p, .. } = &self.prims[prim as usize] {
+                    if let Some((t, b1, b2)) = tr.intersect(p, best.t) {
+                        best = Hit { t, prim, b1, b2 };
+                    }
+                }
+            }
+        }
+        for &i in &f.analytic {
+            if let Some(t) = self.analytic(&self.prims[i as usize], ray, best.t) {
+                best = Hit {
+                    t,
+                    prim: i,
+                    b1: 0.0,
+                    b2: 0.0,
+                };
+            }
+        }
+        (best.prim != u32::MAX).then_some(best)
+    }
+
+    #[inline]
+    fn flat_occluded(&self, f: &Flat, ray: &Ray) -> bool {
+        let tr = TriRay::new(ray);
+        for (ci, chunk) in f.chunks.iter().enumerate() {
+            let lanes = chunk.test(&tr, ray.t_max);
+            if lanes.hits != 0 {
+                return true;
+            }
+            let mut edge = lanes.on_edge;
+            while edge != 0 {
+                let l = edge.trailing_zeros() as usize;
+                edge &= edge - 1;
+                if let Prim::Tri { p, .. } = &self.prims[f.lanes[ci * 8 + l] as usize] {
+                    if tr.intersect(p, ray.t_max).is_some() {
+                        return true;
+                    }
+                }
+            }
+        }
+        f.analytic.iter().any(|&i| {
+            self.analytic(&self.prims[i as usize], ray, ray.t_max)
+                .is_some()
+        })
     }
 }
 

@@ -16,10 +16,10 @@ pub struct Accum {
 impl Accum {
     #[inline]
     pub fn add(&mut self, v: Vec3) {
-        let v = [v.x as f64, v.y as f64, v.z as f64];
-        for k in 0..3 {
-            self.sum[k] += v[k];
-            self.sum2[k] += v[k] * v[k];
+        for (k, x) in v.to_array().into_iter().enumerate() {
+            let x = x as f64;
+            self.sum[k] += x;
+            self.sum2[k] += x * x;
         }
     }
 }

@@ -109,7 +109,7 @@ fn hit_weight<const ST: u8>(pdf_dir: f32, pdf_light: impl FnOnce() -> f32) -> f3
 pub fn li<S: Sampler, const ST: u8>(
     scene: &Scene,
     mut ray: Ray,
-    sampler: &S,
+    sampler: &mut S,
     params: PathParams,
     counters: &mut Counters,
 ) -> Vec3 {

@@ -19,6 +19,7 @@ pub enum Emitter {
     /// Triangles with a cumulative area table for choosing one.
     Triangles {
         tris: Vec<[Vec3; 3]>,
+        normals: Vec<Vec3>,
         cdf: Vec<f32>,
         area: f32,
     },
@@ -239,18 +240,26 @@ impl Emitter {
     #[inline]
     fn sample_area(&self, u: Vec2) -> (Vec3, Vec3) {
         match self {
-            Emitter::Triangles { tris, cdf, area } => {
+            Emitter::Triangles {
+                tris,
+                normals,
+                cdf,
+                area,
+            } => {
                 // Choose a triangle by area, then reuse the remainder of u.x.
                 let target = u.x * area;
-                let i = cdf.partition_point(|&c| c <= target).min(tris.len() - 1);
+                let i = if tris.len() == 1 {
+                    0
+                } else {
+                    cdf.partition_point(|&c| c <= target).min(tris.len() - 1)
+                };
                 let lo = if i == 0 { 0.0 } else { cdf[i - 1] };
                 let w = (cdf[i] - lo).max(f32::MIN_POSITIVE);
                 let ux = ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
                 let t = &tris[i];
                 let b = warp::uniform_triangle(Vec2::new(ux, u.y));
                 let y = t[0] * (1.0 - b.x - b.y) + t[1] * b.x + t[2] * b.y;
-                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
-                (y, n)
+                (y, normals[i])
             }
             Emitter::Sphere(s) => {
                 let n = warp::uniform_sphere(u);

@@ -295,8 +295,14 @@ fn run<S: Sampler>(
                         sampler.start(pixel, s);
                         let u = sampler.get2(dims::PIXEL);
                         let ray: Ray = camera.ray(Vec2::new(px as f32 + u.x, py as f32 + u.y));
-                        let l =
-                            integrate::<S>(settings.strategy, scene, ray, &sampler, params, &mut c);
+                        let l = integrate::<S>(
+                            settings.strategy,
+                            scene,
+                            ray,
+                            &mut sampler,
+                            params,
+                            &mut c,
+                        );
                         if l.is_finite() {
                             acc.add(l);
                         } else {
@@ -358,7 +364,7 @@ fn integrate<S: Sampler>(
     strategy: Strategy,
     scene: &Scene,
     ray: Ray,
-    sampler: &S,
+    sampler: &mut S,
     params: PathParams,
     c: &mut Counters,
 ) -> glam::Vec3 {

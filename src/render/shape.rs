@@ -11,9 +11,11 @@ use glam::{Affine3A, Vec2, Vec3};
 /// through a shared edge or vertex.
 #[derive(Clone, Copy, Debug)]
 pub struct TriRay {
-    o: Vec3,
-    k: [usize; 3],
-    s: Vec3,
+    pub(crate) o: Vec3,
+    /// The axes that become x, y and z of the sheared space.
+    pub(crate) k: [usize; 3],
+    /// Shear (x, y) and scale (z) constants.
+    pub(crate) s: Vec3,
 }
 
 impl TriRay {

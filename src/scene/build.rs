@@ -104,8 +104,13 @@ fn emitter_from_triangles(tris: Vec<[Vec3; 3]>) -> Option<Emitter> {
         acc += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length() as f64;
         cdf.push(acc as f32);
     }
-    (acc > 0.0).then(|| Emitter::Triangles {
+    let normals = tris
+        .iter()
+        .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())
+        .collect();
+    (acc > 0.0).then_some(Emitter::Triangles {
         tris,
+        normals,
         cdf,
         area: acc as f32,
     })
@@ -242,7 +247,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                     radius: s.radius as f32,
                     flip: s.flip_normals,
                 };
-                if !(sphere.radius > 0.0) {
+                if sphere.radius.is_nan() || sphere.radius <= 0.0 {
                     return Err(SceneError::invalid(
                         format!("{path}/radius"),
                         "radius is too small for single precision",
@@ -256,7 +261,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
             ShapeDesc::Disk(_) => {
                 let aff = Affine3A::from_mat4(m.as_mat4());
                 let disk = Disk::new(aff);
-                if !(disk.area > 0.0) || !disk.n.is_finite() {
+                if disk.area.is_nan() || disk.area <= 0.0 || !disk.n.is_finite() {
                     return Err(SceneError::invalid(
                         format!("{path}/transform"),
                         "the disk has no area in single precision",

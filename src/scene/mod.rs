@@ -151,8 +151,8 @@ pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
 }
 
 /// The `type` of a tagged object, checked against the known kinds.
-fn tag<'a>(
-    v: &'a serde_json::Value,
+fn tag(
+    v: &serde_json::Value,
     path: &str,
     kinds: &[&'static str],
 ) -> Result<&'static str, SceneError> {

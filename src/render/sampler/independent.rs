@@ -20,7 +20,7 @@ impl Sampler for Independent {
         self.key = hash2(self.seed, ((pixel as u64) << 32) | index as u64);
     }
     #[inline]
-    fn get1(&self, dim: u32) -> f32 {
+    fn get1(&mut self, dim: u32) -> f32 {
         bits_to_unit((hash2(self.key, dim as u64) >> 32) as u32)
     }
 }

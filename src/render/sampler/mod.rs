@@ -86,10 +86,11 @@ pub trait Sampler: Send + Sync + Clone {
     fn new(seed: u64, spp: u32) -> Self;
     /// Selects sample `index` of pixel `pixel`.
     fn start(&mut self, pixel: u32, index: u32);
-    /// One value of dimension `dim` of the current sample.
-    fn get1(&self, dim: u32) -> f32;
+    /// One value of dimension `dim` of the current sample. (`&mut` lets a
+    /// sampler cache work shared by neighbouring dimensions.)
+    fn get1(&mut self, dim: u32) -> f32;
     /// Dimensions `dim` and `dim + 1` of the current sample.
-    fn get2(&self, dim: u32) -> Vec2 {
+    fn get2(&mut self, dim: u32) -> Vec2 {
         Vec2::new(self.get1(dim), self.get1(dim + 1))
     }
 }

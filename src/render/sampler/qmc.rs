@@ -22,24 +22,32 @@ const PRIMES: [u32; 128] = [
 ];
 
 /// The radical inverse of `a` in `base`, Owen-scrambled by `key`: digit k is
-/// permuted by a permutation chosen from the key, the level k and the digits
-/// below it — one independent permutation per node of the digit tree. (The
-/// level matters: without it the prefixes 0 and 00 share a permutation, and a
-/// run of zero digits maps to zero at every level.)
+/// permuted by a random permutation chosen from the key, the level k and the
+/// digits below it — one independent permutation per node of the digit
+/// tree. Each point is uniform on [0, 1), the elementary intervals of the
+/// unscrambled points keep one point each, and the permutations break the
+/// correlation between large neighbouring bases. (The level matters: without
+/// it the prefixes 0 and 00 share a permutation, and a run of zero digits
+/// maps to zero at every level.) Base 2 uses the Laine–Karras
+/// style hash of `sobol_burley`, a full Owen scramble in a few operations.
 pub fn owen_radical_inverse(mut a: u64, base: u32, key: u64) -> f32 {
+    if base == 2 {
+        use sobol_burley::parts::{hash, owen_scramble_rev, u32_to_f32_norm};
+        let k = hash((key ^ (key >> 32)) as u32);
+        // In the bit-reversed domain the van der Corput value of a is a itself.
+        return u32_to_f32_norm(owen_scramble_rev(a as u32, k).reverse_bits());
+    }
     let b = base as u64;
     let inv_base = 1.0 / base as f64;
     let (mut reversed, mut inv_base_m, mut level) = (0u64, 1.0f64, 0u64);
-    // Enough digits that the remaining ones are below f32 resolution; all of
-    // them are scrambled, even past the last nonzero digit of `a`, so the
-    // point is uniform in its elementary interval.
-    while 1.0 - (b as f64 - 1.0) * inv_base_m < 1.0 && inv_base_m > 1e-9 {
+    // Digits until the next one is below f32 resolution; all are scrambled,
+    // even past the last nonzero digit of `a`.
+    while inv_base_m > 1.0 / (1u64 << 24) as f64 {
         let next = a / b;
-        let digit = (a - next * b) as u32;
-        let digit_key = hash3(key, reversed, level);
+        let digit = a - next * b;
+        let digit = permute(digit as u32, base, hash3(key, reversed, level) as u32) as u64;
         level += 1;
-        let digit = permute(digit, base, digit_key as u32);
-        reversed = reversed * b + digit as u64;
+        reversed = reversed * b + digit;
         inv_base_m *= inv_base;
         a = next;
     }
@@ -58,7 +66,7 @@ pub struct Halton {
 impl Sampler for Halton {
     fn new(seed: u64, _spp: u32) -> Self {
         Halton {
-            seed: mix64(seed ^ 0x4a17_0a),
+            seed: mix64(seed ^ 0x004a_170a),
             pixel_key: 0,
             index: 0,
         }
@@ -69,7 +77,7 @@ impl Sampler for Halton {
         self.index = index;
     }
     #[inline]
-    fn get1(&self, dim: u32) -> f32 {
+    fn get1(&mut self, dim: u32) -> f32 {
         let base = PRIMES[dim as usize % PRIMES.len()];
         owen_radical_inverse(self.index as u64, base, hash2(self.pixel_key, dim as u64))
     }
@@ -101,7 +109,7 @@ impl Sampler for Hammersley {
         self.index = index;
     }
     #[inline]
-    fn get1(&self, dim: u32) -> f32 {
+    fn get1(&mut self, dim: u32) -> f32 {
         // Samples past N start another, independently randomized point set.
         let round = (self.index / self.n) as u64;
         let i = self.index % self.n;
@@ -125,6 +133,9 @@ pub struct Sobol {
     seed: u64,
     pixel_key: u64,
     index: u32,
+    /// The last 4D set computed for the current sample (u32::MAX: none).
+    set: u32,
+    values: [f32; 4],
 }
 
 impl Sampler for Sobol {
@@ -133,24 +144,29 @@ impl Sampler for Sobol {
             seed: mix64(seed ^ 0x50b0),
             pixel_key: 0,
             index: 0,
+            set: u32::MAX,
+            values: [0.0; 4],
         }
     }
     #[inline]
     fn start(&mut self, pixel: u32, index: u32) {
         self.pixel_key = hash2(self.seed, pixel as u64);
         self.index = index;
+        self.set = u32::MAX;
     }
     #[inline]
-    fn get1(&self, dim: u32) -> f32 {
-        // sobol_burley holds 2^16 points: beyond that, blocks of 2^16 are
-        // independent randomizations, which keeps the estimate unbiased.
-        let block = (self.index >> 16) as u64;
-        let set = (dim / 4) as u64;
-        let seed = hash3(self.pixel_key, set, block) as u32;
-        sobol_burley::sample(self.index & 0xffff, dim % 4, seed).min(ONE_MINUS_EPS)
-    }
-    #[inline]
-    fn get2(&self, dim: u32) -> glam::Vec2 {
-        glam::Vec2::new(self.get1(dim), self.get1(dim + 1))
+    fn get1(&mut self, dim: u32) -> f32 {
+        let set = dim / 4;
+        if set != self.set {
+            // sobol_burley holds 2^16 points: beyond that, blocks of 2^16
+            // are independent randomizations, which keeps the estimate
+            // unbiased.
+            let block = (self.index >> 16) as u64;
+            let seed = (mix64(self.pixel_key ^ ((set as u64) << 40 | block)) >> 32) as u32;
+            // Each 4D set is dimensions 0..4 of its own shuffled sequence.
+            self.values = sobol_burley::sample_4d(self.index & 0xffff, 0, seed);
+            self.set = set;
+        }
+        self.values[(dim % 4) as usize].min(ONE_MINUS_EPS)
     }
 }

@@ -84,14 +84,14 @@ impl Sampler for Stratified {
         self.index = index;
     }
     #[inline]
-    fn get1(&self, dim: u32) -> f32 {
+    fn get1(&mut self, dim: u32) -> f32 {
         let n = self.grid * self.grid;
         let (s, key) = self.stratum(dim, n);
         let jitter = bits_to_unit((hash2(key, self.index as u64) >> 32) as u32);
         ((s as f32 + jitter) / n as f32).min(ONE_MINUS_EPS)
     }
     #[inline]
-    fn get2(&self, dim: u32) -> glam::Vec2 {
+    fn get2(&mut self, dim: u32) -> glam::Vec2 {
         let g = self.grid;
         let (s, key) = self.stratum(dim, g * g);
         let j = hash2(key ^ 0x2d2d, self.index as u64);
