@@ -1,0 +1,507 @@
+openapi: 3.1.0
+info:
+  title: radiant
+  version: 1.0.0
+  description: |
+    A Monte Carlo rendering server: submit a JSON scene (or a bundled scene's
+    name) with render settings, follow the job's progress and error estimate,
+    fetch its latest progressive frame as PNG or EXR, or watch the frames live
+    as a multipart stream (usable as `<img src>`) or as Server-Sent Events.
+
+    Every error is `{"error": {"code", "message", "path"}}`: `path` is the
+    JSON pointer of the bad value when there is one. 4xx statuses are the
+    client's mistakes, 5xx the server's.
+  license:
+    name: MIT OR Apache-2.0
+servers:
+  - url: http://127.0.0.1:8080
+tags:
+  - name: jobs
+  - name: streams
+  - name: service
+paths:
+  /v1/jobs:
+    post:
+      tags: [jobs]
+      operationId: createJob
+      summary: Submit a render job
+      description: |
+        The scene is checked at once (JSON, shape, settings, scene, limits);
+        a job that is accepted is queued and runs by priority (higher first),
+        then by submission order.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/JobRequest'
+            examples:
+              bundled:
+                value:
+                  scene: cornell-box
+                  settings: {spp: 64, resolution: [256, 256]}
+      responses:
+        '201':
+          description: The job, queued.
+          headers:
+            Location:
+              description: The job's URL.
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+        '429': {$ref: '#/components/responses/QueueFull'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '500': {$ref: '#/components/responses/Internal'}
+    get:
+      tags: [jobs]
+      operationId: listJobs
+      summary: List jobs, newest first
+      parameters:
+        - name: status
+          in: query
+          required: false
+          schema: {$ref: '#/components/schemas/Status'}
+        - name: limit
+          in: query
+          required: false
+          schema: {type: integer, minimum: 1, maximum: 500, default: 50}
+        - name: offset
+          in: query
+          required: false
+          schema: {type: integer, minimum: 0, default: 0}
+      responses:
+        '200':
+          description: A page of jobs.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/JobList'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: A job's status, progress, error estimate and warnings
+      responses:
+        '200':
+          description: The job.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+    delete:
+      tags: [jobs]
+      operationId: cancelJob
+      summary: Cancel a queued or running job
+      description: |
+        A running job stops at its next tile; the answer comes once it has
+        stopped, and its last frame stays readable. Canceling a canceled job
+        is a no-op; a completed or failed job cannot be canceled (409).
+      responses:
+        '200':
+          description: The job, canceled.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '409': {$ref: '#/components/responses/Conflict'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}/image.png:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getImagePng
+      summary: The latest frame, tone-mapped to 8-bit sRGB
+      responses:
+        '200':
+          description: PNG image.
+          headers:
+            X-Frame-Seq: {description: "The frame's number (while the job runs).", schema: {type: integer}}
+            X-Frame-Spp: {description: "Samples per pixel in the frame (while the job runs).", schema: {type: integer}}
+          content:
+            image/png:
+              schema: {type: string, contentMediaType: image/png}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}/image.exr:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getImageExr
+      summary: The latest frame, linear float32 OpenEXR
+      responses:
+        '200':
+          description: EXR image.
+          content:
+            image/x-exr:
+              schema: {type: string, contentMediaType: image/x-exr}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}/frames:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [streams]
+      operationId: streamFrames
+      summary: Live frames as a multipart/x-mixed-replace stream
+      description: |
+        Each part is one frame (PNG, or EXR with `format=exr`) followed at
+        once by the next boundary, so `<img src=".../frames">` shows each
+        frame as it arrives. Slow clients skip frames. The stream ends after
+        the job's final frame, or when the server stops; for a finished job
+        it holds the final image only.
+      parameters:
+        - name: format
+          in: query
+          required: false
+          schema: {type: string, enum: [png, exr], default: png}
+      responses:
+        '200':
+          description: The stream (boundary `radiant-frame`).
+          content:
+            multipart/x-mixed-replace:
+              schema: {type: string}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}/events:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [streams]
+      operationId: streamEvents
+      summary: Server-Sent Events with progress and frame notices
+      description: |
+        Events: `status` (the whole Job, first and on each change of state),
+        `progress` (a ProgressEvent after each pass of samples), `frame` (a
+        FrameEvent for each new frame). The last event is the `status` of
+        the finished job; then the stream ends.
+      responses:
+        '200':
+          description: The event stream.
+          content:
+            text/event-stream:
+              schema: {type: string}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/scenes:
+    get:
+      tags: [service]
+      operationId: listScenes
+      summary: The bundled scenes (usable by name as a job's scene)
+      responses:
+        '200':
+          description: The scenes.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/SceneList'}
+  /healthz:
+    get:
+      tags: [service]
+      operationId: health
+      summary: Liveness
+      responses:
+        '200':
+          description: Serving.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Health'}
+        '503':
+          description: Shutting down.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Health'}
+  /metrics:
+    get:
+      tags: [service]
+      operationId: metrics
+      summary: Prometheus metrics
+      description: |
+        `radiant_jobs{state}`, `radiant_queue_length`,
+        `radiant_samples_per_second`, `radiant_stream_clients`,
+        `radiant_samples_total`, `radiant_frames_published_total`,
+        `radiant_frames_served_total`, `radiant_jobs_submitted_total`,
+        `radiant_jobs_rejected_total`.
+      responses:
+        '200':
+          description: Prometheus text format 0.0.4.
+          content:
+            text/plain:
+              schema: {type: string}
+        '500': {$ref: '#/components/responses/Internal'}
+  /openapi.yaml:
+    get:
+      tags: [service]
+      operationId: openapi
+      summary: This document
+      responses:
+        '200':
+          description: OpenAPI 3.1 YAML.
+          content:
+            application/yaml:
+              schema: {type: string}
+components:
+  parameters:
+    JobId:
+      name: id
+      in: path
+      required: true
+      description: The job's id (a UUID).
+      schema: {type: string, format: uuid}
+  responses:
+    BadRequest:
+      description: 'Unreadable request: malformed JSON (`malformed_json`), a bad query (`invalid_query`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    NotFound:
+      description: 'No such job (`job_not_found`), no frame yet (`no_image`) or no such route (`not_found`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Conflict:
+      description: 'The job is finished and cannot be canceled (`not_cancelable`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    PayloadTooLarge:
+      description: 'The body is over the server''s limit (`payload_too_large`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    UnsupportedMediaType:
+      description: 'The body is not JSON (`unsupported_media_type`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Unprocessable:
+      description: |
+        Readable but wrong, with the JSON pointer of the bad value in `path`:
+        `invalid_request` (unknown or missing keys, bad priority),
+        `invalid_settings`, `invalid_scene`, `unknown_scene`,
+        `unsupported_scene`, `limit_exceeded` (resolution, spp, time limit,
+        triangles over the server's limits).
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    QueueFull:
+      description: 'The queue is full (`queue_full`); retry after the Retry-After seconds.'
+      headers:
+        Retry-After:
+          schema: {type: integer}
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Unavailable:
+      description: 'The server is shutting down (`shutting_down`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Internal:
+      description: 'A fault of the server (`internal`); the message is generic, the cause is logged.'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+  schemas:
+    Error:
+      type: object
+      additionalProperties: false
+      required: [error]
+      properties:
+        error:
+          type: object
+          additionalProperties: false
+          required: [code, message]
+          properties:
+            code: {type: string, examples: [invalid_scene]}
+            message: {type: string}
+            path:
+              type: string
+              description: JSON pointer of the bad value in the request.
+              examples: [/scene/shapes/3/radius]
+    Status:
+      type: string
+      enum: [queued, running, completed, failed, canceled]
+    Strategy:
+      type: string
+      enum: [uniform, cosine, bsdf, light, mis]
+    Sampler:
+      type: string
+      enum: [independent, stratified, halton, hammersley, sobol]
+    Settings:
+      type: object
+      additionalProperties: false
+      properties:
+        spp:
+          type: [integer, 'null']
+          minimum: 1
+          default: 64
+          description: Samples per pixel; null renders until time_limit_s.
+        time_limit_s:
+          type: [number, 'null']
+          exclusiveMinimum: 0
+          default: null
+        max_depth: {type: integer, minimum: 0, maximum: 1024, default: 8}
+        rr_depth: {type: [integer, 'null'], minimum: 0, default: 5}
+        strategy: {$ref: '#/components/schemas/Strategy'}
+        sampler: {$ref: '#/components/schemas/Sampler'}
+        seed: {type: integer, minimum: 0, default: 0}
+        resolution:
+          type: [array, 'null']
+          items: {type: integer, minimum: 1}
+          minItems: 2
+          maxItems: 2
+          description: '[width, height], overriding the camera''s.'
+    Scene:
+      type: object
+      description: A scene, JSON version 1 (see the contract); validated by the server.
+      required: [camera]
+      properties:
+        camera: {type: object}
+        materials: {type: object}
+        shapes: {type: array, items: {type: object}}
+        lights: {type: array, items: {type: object}}
+    JobRequest:
+      type: object
+      additionalProperties: false
+      required: [scene]
+      properties:
+        scene:
+          oneOf:
+            - $ref: '#/components/schemas/Scene'
+            - type: string
+              description: The name of a bundled scene (GET /v1/scenes).
+              examples: [cornell-box]
+        settings: {$ref: '#/components/schemas/Settings'}
+        priority: {type: integer, minimum: -1000, maximum: 1000, default: 0}
+    Progress:
+      type: object
+      additionalProperties: false
+      required: [spp, spp_target, fraction, elapsed_s, eta_s, samples_per_s, passes, paths, rays]
+      properties:
+        spp: {type: integer, minimum: 0}
+        spp_target: {type: [integer, 'null']}
+        fraction: {type: number, minimum: 0, maximum: 1}
+        elapsed_s: {type: number, minimum: 0}
+        eta_s: {type: [number, 'null'], minimum: 0}
+        samples_per_s: {type: number, minimum: 0}
+        passes: {type: integer, minimum: 0}
+        paths: {type: integer, minimum: 0}
+        rays: {type: integer, minimum: 0}
+    ErrorEstimate:
+      type: [object, 'null']
+      description: The image's error estimated from its own per-pixel variance (null below 2 spp).
+      additionalProperties: false
+      required: [mse, rmse, rel_mse]
+      properties:
+        mse: {type: number}
+        rmse: {type: number}
+        rel_mse: {type: number}
+    Job:
+      type: object
+      additionalProperties: false
+      required: [id, status, priority, scene, resolution, settings, created_at, started_at,
+                 finished_at, progress, error_estimate, warnings, error, frames, attempts,
+                 has_image, links]
+      properties:
+        id: {type: string, format: uuid}
+        status: {$ref: '#/components/schemas/Status'}
+        priority: {type: integer}
+        scene:
+          type: [string, 'null']
+          description: The bundled scene's name; null for an inline scene.
+        resolution:
+          type: array
+          items: {type: integer, minimum: 1}
+          minItems: 2
+          maxItems: 2
+        settings: {$ref: '#/components/schemas/Settings'}
+        created_at: {type: string, format: date-time}
+        started_at: {type: [string, 'null'], format: date-time}
+        finished_at: {type: [string, 'null'], format: date-time}
+        progress: {$ref: '#/components/schemas/Progress'}
+        error_estimate: {$ref: '#/components/schemas/ErrorEstimate'}
+        warnings: {type: array, items: {type: string}}
+        error:
+          type: [object, 'null']
+          description: Why the job failed.
+          additionalProperties: false
+          required: [code, message]
+          properties:
+            code: {type: string}
+            message: {type: string}
+        frames: {type: integer, minimum: 0}
+        attempts: {type: integer, minimum: 0, description: Runs started (more than 1 after a restart).}
+        has_image: {type: boolean}
+        links:
+          type: object
+          additionalProperties: false
+          required: [self, image_png, image_exr, frames, events]
+          properties:
+            self: {type: string}
+            image_png: {type: string}
+            image_exr: {type: string}
+            frames: {type: string}
+            events: {type: string}
+    JobList:
+      type: object
+      additionalProperties: false
+      required: [jobs, total, limit, offset, next_offset]
+      properties:
+        jobs: {type: array, items: {$ref: '#/components/schemas/Job'}}
+        total: {type: integer, minimum: 0}
+        limit: {type: integer, minimum: 1}
+        offset: {type: integer, minimum: 0}
+        next_offset: {type: [integer, 'null']}
+    ProgressEvent:
+      type: object
+      additionalProperties: false
+      required: [id, status, progress, error_estimate, frames]
+      properties:
+        id: {type: string, format: uuid}
+        status: {$ref: '#/components/schemas/Status'}
+        progress: {$ref: '#/components/schemas/Progress'}
+        error_estimate: {$ref: '#/components/schemas/ErrorEstimate'}
+        frames: {type: integer}
+    FrameEvent:
+      type: object
+      additionalProperties: false
+      required: [seq, spp, png, exr]
+      properties:
+        seq: {type: integer, minimum: 1}
+        spp: {type: integer}
+        png: {type: string}
+        exr: {type: string}
+    SceneList:
+      type: object
+      additionalProperties: false
+      required: [scenes]
+      properties:
+        scenes:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [name, resolution, shapes, lights, scene]
+            properties:
+              name: {type: string}
+              resolution: {type: array, items: {type: integer}}
+              shapes: {type: integer}
+              lights: {type: integer}
+              scene: {$ref: '#/components/schemas/Scene'}
+    Health:
+      type: object
+      required: [status]
+      properties:
+        status: {type: string, enum: [ok, stopping]}
+        version: {type: string}

@@ -1,0 +1,153 @@
+//! One error type for every handler: a status, a stable code, a message and,
+//! for bad values, the JSON pointer of the value. Server faults are logged
+//! with their cause and answered with a generic message.
+
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+
+#[derive(Debug)]
+pub enum ApiError {
+    /// 400: the request cannot be read (malformed JSON, bad query).
+    BadRequest { code: &'static str, message: String },
+    /// 404: no such route, job or image.
+    NotFound { code: &'static str, message: String },
+    /// 405: the route exists, the method does not.
+    MethodNotAllowed { message: String },
+    /// 409: the job is not in a state that allows this.
+    Conflict { code: &'static str, message: String },
+    /// 413: the body is over the configured limit.
+    PayloadTooLarge { message: String },
+    /// 415: the body is not JSON.
+    UnsupportedMediaType { message: String },
+    /// 422: readable but wrong (bad scene or settings, over a limit).
+    Unprocessable {
+        code: &'static str,
+        message: String,
+        path: Option<String>,
+    },
+    /// 429: the queue is full.
+    QueueFull { message: String },
+    /// 503: the server is shutting down.
+    Unavailable { message: String },
+    /// 500: our fault; the cause is logged, not sent.
+    Internal(anyhow::Error),
+}
+
+#[derive(Serialize)]
+struct Body<'a> {
+    error: Detail<'a>,
+}
+
+#[derive(Serialize)]
+struct Detail<'a> {
+    code: &'a str,
+    message: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    path: Option<&'a str>,
+}
+
+impl ApiError {
+    pub fn unprocessable(
+        code: &'static str,
+        path: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        ApiError::Unprocessable {
+            code,
+            message: message.into(),
+            path: Some(path.into()),
+        }
+    }
+
+    pub fn job_not_found(id: &str) -> Self {
+        ApiError::NotFound {
+            code: "job_not_found",
+            message: format!("no job with id {id:?}"),
+        }
+    }
+
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::BadRequest { .. } => StatusCode::BAD_REQUEST,
+            ApiError::NotFound { .. } => StatusCode::NOT_FOUND,
+            ApiError::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::Conflict { .. } => StatusCode::CONFLICT,
+            ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::Unprocessable { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::Unavailable { .. } => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let status = self.status();
+        let (code, message, path): (&str, &str, Option<&str>) = match &self {
+            ApiError::BadRequest { code, message }
+            | ApiError::NotFound { code, message }
+            | ApiError::Conflict { code, message } => (code, message, None),
+            ApiError::MethodNotAllowed { message } => ("method_not_allowed", message, None),
+            ApiError::PayloadTooLarge { message } => ("payload_too_large", message, None),
+            ApiError::UnsupportedMediaType { message } => {
+                ("unsupported_media_type", message, None)
+            }
+            ApiError::Unprocessable {
+                code,
+                message,
+                path,
+            } => (code, message, path.as_deref()),
+            ApiError::QueueFull { message } => ("queue_full", message, None),
+            ApiError::Unavailable { message } => ("shutting_down", message, None),
+            ApiError::Internal(cause) => {
+                tracing::error!(error = format!("{cause:#}"), "internal error");
+                ("internal", "internal server error", None)
+            }
+        };
+        let body = serde_json::to_vec(&Body {
+            error: Detail {
+                code,
+                message,
+                path,
+            },
+        })
+        .unwrap_or_else(|_| b"{\"error\":{\"code\":\"internal\",\"message\":\"internal server error\"}}".to_vec());
+        let mut resp = (status, body).into_response();
+        resp.headers_mut().insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/json"),
+        );
+        if matches!(self, ApiError::QueueFull { .. }) {
+            resp.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
+        }
+        resp
+    }
+}
+
+impl From<sqlx::Error> for ApiError {
+    fn from(e: sqlx::Error) -> Self {
+        ApiError::Internal(anyhow::Error::new(e).context("store"))
+    }
+}
+
+impl From<std::io::Error> for ApiError {
+    fn from(e: std::io::Error) -> Self {
+        ApiError::Internal(anyhow::Error::new(e).context("file"))
+    }
+}
+
+impl From<tokio::task::JoinError> for ApiError {
+    fn from(e: tokio::task::JoinError) -> Self {
+        ApiError::Internal(anyhow::Error::new(e).context("blocking task"))
+    }
+}
+
+impl From<anyhow::Error> for ApiError {
+    fn from(e: anyhow::Error) -> Self {
+        ApiError::Internal(e)
+    }
+}

@@ -1,0 +1,448 @@
+//! The queue and the workers. Each worker claims a job from the store, then
+//! parses, builds and renders it on a blocking thread inside the shared rayon
+//! pool; the render's observer publishes progress and frames through watch
+//! channels (latest wins), each frame encoded once for every client.
+
+use super::model::{now_ms, rfc3339, ErrorView, JobFailure, JobView, ProgressView, Status};
+use super::store::{Claimed, Finish};
+use super::submit::parse_scene;
+use super::{AppState, Inner};
+use crate::render::{self, Film, Image, Observer, PassOptions, Progress, Settings};
+use crate::scene::BuildLimits;
+use bytes::Bytes;
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+use uuid::Uuid;
+
+/// One published frame: the PNG encoded once, the EXR on first request.
+pub struct Frame {
+    /// 1, 2, ... within the job's run.
+    pub seq: u64,
+    pub spp: u32,
+    pub png: Bytes,
+    mean: Image,
+    exr: OnceLock<Result<Bytes, String>>,
+}
+
+impl Frame {
+    pub fn new(seq: u64, spp: u32, mean: Image) -> Result<Frame, crate::image::ImageError> {
+        let png = Bytes::from(crate::image::encode_png(&mean, 0.0)?);
+        Ok(Frame {
+            seq,
+            spp,
+            png,
+            mean,
+            exr: OnceLock::new(),
+        })
+    }
+
+    /// The EXR of the frame, encoded by the first caller (call from a
+    /// blocking thread).
+    pub fn exr_blocking(&self) -> Result<Bytes, String> {
+        self.exr
+            .get_or_init(|| {
+                crate::image::encode_exr(&self.mean)
+                    .map(Bytes::from)
+                    .map_err(|e| e.to_string())
+            })
+            .clone()
+    }
+
+    pub fn exr_ready(&self) -> Option<Bytes> {
+        self.exr.get().and_then(|r| r.as_ref().ok().cloned())
+    }
+}
+
+/// A job that is not finished: queued or running. Streams subscribe here.
+pub struct Live {
+    pub id: Uuid,
+    pub cancel: AtomicBool,
+    pub state: watch::Sender<JobView>,
+    pub frame: watch::Sender<Option<Arc<Frame>>>,
+}
+
+impl Live {
+    pub fn new(view: JobView) -> Arc<Live> {
+        Arc::new(Live {
+            id: view.id,
+            cancel: AtomicBool::new(false),
+            state: watch::Sender::new(view),
+            frame: watch::Sender::new(None),
+        })
+    }
+}
+
+/// Gets a frame's EXR without blocking the async thread.
+pub async fn exr_of(frame: Arc<Frame>) -> Result<Bytes, super::error::ApiError> {
+    if let Some(b) = frame.exr_ready() {
+        return Ok(b);
+    }
+    tokio::task::spawn_blocking(move || frame.exr_blocking())
+        .await?
+        .map_err(|e| super::error::ApiError::Internal(anyhow::anyhow!(e)))
+}
+
+/// Runs jobs until the server stops.
+pub async fn worker(state: AppState, n: usize) {
+    let mut stop = state.shutdown.subscribe();
+    loop {
+        if *stop.borrow() {
+            break;
+        }
+        match state.store.claim_next(now_ms()).await {
+            Ok(Some(job)) => run_job(&state, job).await,
+            Ok(None) => {
+                tokio::select! {
+                    _ = state.wake.notified() => {}
+                    _ = stop.changed() => {}
+                    // A safety net: a missed wake-up costs at most this.
+                    _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+                }
+            }
+            Err(e) => {
+                tracing::error!(worker = n, error = format!("{e:#}"), "cannot claim a job");
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        }
+    }
+    tracing::debug!(worker = n, "worker stopped");
+}
+
+/// How a render ended, as seen from the blocking thread.
+enum Ran {
+    Done {
+        film: Box<Film>,
+        progress: Progress,
+        cancelled: bool,
+        observer: Box<JobObserver>,
+    },
+    Failed(JobFailure),
+}
+
+async fn run_job(state: &AppState, job: Claimed) {
+    let id = job.id;
+    let live = match state.live_or_load(id).await {
+        Ok(l) => l,
+        Err(e) => {
+            tracing::error!(%id, error = format!("{e:#}"), "cannot load a claimed job");
+            return;
+        }
+    };
+    let started = now_ms();
+    live.state.send_modify(|v| {
+        v.status = Status::Running;
+        v.started_at = Some(rfc3339(started));
+        v.attempts += 1;
+        v.frames = 0;
+        v.progress = ProgressView::queued(&job.settings);
+        v.error_estimate = None;
+    });
+    tracing::info!(%id, "job started");
+
+    let observer = JobObserver {
+        inner: state.0.clone(),
+        live: live.clone(),
+        settings: job.settings.clone(),
+        interval: state.config.frame_interval,
+        last_frame: None,
+        seq: 0,
+        last_paths: 0,
+        progress: ProgressView::queued(&job.settings),
+        error: None,
+    };
+    let pool = state.pool.clone();
+    let limits = BuildLimits {
+        max_triangles: state.config.limits.max_triangles,
+    };
+    let pass_seconds = state.config.frame_interval.as_secs_f64().clamp(0.02, 0.25);
+    let scene_value = job.scene;
+    let settings = job.settings;
+    let live2 = live.clone();
+    let handle = tokio::task::spawn_blocking(move || {
+        let run = AssertUnwindSafe(move || {
+            pool.install(|| execute(&scene_value, &settings, &limits, pass_seconds, observer, &live2))
+        });
+        std::panic::catch_unwind(run).unwrap_or_else(|panic| {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            tracing::error!(%id, panic = msg, "the render panicked");
+            Ran::Failed(JobFailure {
+                code: "internal".into(),
+                message: "the render failed unexpectedly".into(),
+            })
+        })
+    });
+
+    // While it runs, save progress now and then so a listing shows it.
+    let mut rx = live.state.subscribe();
+    let mut handle = handle;
+    let mut last_save = Instant::now();
+    let ran = loop {
+        tokio::select! {
+            r = &mut handle => break r,
+            changed = rx.changed() => {
+                if changed.is_err() { continue; }
+                if last_save.elapsed() >= Duration::from_secs(1) {
+                    last_save = Instant::now();
+                    let v = rx.borrow_and_update().clone();
+                    if let Err(e) = state.store.update_progress(id, &v.progress, v.error_estimate, &v.warnings, v.frames).await {
+                        tracing::warn!(%id, error = format!("{e:#}"), "cannot save progress");
+                    }
+                }
+            }
+        }
+    };
+    let ran = match ran {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::error!(%id, error = %e, "the render task died");
+            Ran::Failed(JobFailure {
+                code: "internal".into(),
+                message: "the render failed unexpectedly".into(),
+            })
+        }
+    };
+    finish_job(state, &live, ran).await;
+}
+
+/// Parse, build and render: everything CPU-bound, on the rayon pool.
+fn execute(
+    scene: &serde_json::Value,
+    settings: &Settings,
+    limits: &BuildLimits,
+    pass_seconds: f64,
+    mut observer: JobObserver,
+    live: &Live,
+) -> Ran {
+    let fail = |code: &str, message: String| {
+        Ran::Failed(JobFailure {
+            code: code.into(),
+            message,
+        })
+    };
+    if live.cancel.load(Ordering::Relaxed) || observer.inner.stopping.load(Ordering::Relaxed) {
+        return Ran::Done {
+            film: Box::new(Film::new(1, 1)),
+            progress: Progress::default(),
+            cancelled: true,
+            observer: Box::new(observer),
+        };
+    }
+    let desc = match parse_scene(scene) {
+        Ok(d) => d,
+        Err(e) => return fail("invalid_scene", format!("{e:?}")),
+    };
+    let built = match crate::scene::build(&desc, limits) {
+        Ok(s) => s,
+        Err(e) => {
+            let e = e.under("/scene");
+            return fail("invalid_scene", e.to_string());
+        }
+    };
+    let warnings = render::warnings(&built, settings);
+    live.state.send_modify(|v| v.warnings = warnings);
+    let out = render::render(
+        &built,
+        settings,
+        &PassOptions { pass_seconds },
+        &mut observer,
+    );
+    Ran::Done {
+        film: Box::new(out.film),
+        progress: out.progress,
+        cancelled: out.cancelled,
+        observer: Box::new(observer),
+    }
+}
+
+async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
+    let id = live.id;
+    let user_cancel = live.cancel.load(Ordering::Relaxed);
+    let now = now_ms();
+    let warnings = live.state.borrow().warnings.clone();
+    let outcome = match ran {
+        Ran::Failed(failure) => {
+            tracing::warn!(%id, code = failure.code, message = failure.message, "job failed");
+            let progress = live.state.borrow().progress.clone();
+            let f = Finish {
+                status: Status::Failed,
+                progress: &progress,
+                error_estimate: None,
+                warnings: &warnings,
+                error: Some(&failure),
+                frames: live.state.borrow().frames,
+                has_image: false,
+                at: now,
+            };
+            state.store.finish(id, &f).await.map(|_| (Status::Failed, Some(failure), progress, None, false))
+        }
+        Ran::Done { cancelled: true, .. } if !user_cancel => {
+            // The server is stopping: the job starts again next time.
+            tracing::info!(%id, "job requeued (shutdown)");
+            if let Err(e) = state.store.requeue(id).await {
+                tracing::error!(%id, error = %e, "cannot requeue");
+            }
+            live.state.send_modify(|v| {
+                v.status = Status::Queued;
+                v.started_at = None;
+            });
+            state.remove_live(id);
+            return;
+        }
+        Ran::Done {
+            film,
+            progress,
+            cancelled,
+            observer,
+        } => {
+            let status = if cancelled { Status::Canceled } else { Status::Completed };
+            let has_pixels = film.spp > 0 || film.chunk_spp.iter().any(|c| *c > 0);
+            let mut pv = if progress.passes > 0 {
+                ProgressView::from_render(&progress, &observer.settings)
+            } else {
+                observer.progress.clone()
+            };
+            if status == Status::Completed {
+                pv.fraction = 1.0;
+                pv.eta_s = Some(0.0);
+            }
+            let seq = observer.seq;
+            let dir = state.store.job_dir(id);
+            let live2 = live.clone();
+            // The final images: files first, then the store says they exist.
+            let saved = tokio::task::spawn_blocking(move || -> anyhow::Result<Option<ErrorView>> {
+                if !has_pixels {
+                    return Ok(None);
+                }
+                let snap = film.snapshot();
+                let err = ErrorView::from_estimate(snap.error());
+                let frame = Arc::new(Frame::new(seq + 1, film.spp, snap.mean)?);
+                let exr = frame.exr_blocking().map_err(|e| anyhow::anyhow!(e))?;
+                std::fs::create_dir_all(&dir)?;
+                write_atomic(&dir.join("image.png"), &frame.png)?;
+                write_atomic(&dir.join("image.exr"), &exr)?;
+                live2.frame.send_replace(Some(frame));
+                Ok(err)
+            })
+            .await;
+            let (err, has_image, frames) = match saved {
+                Ok(Ok(err)) => (err, has_pixels, seq + u64::from(has_pixels)),
+                Ok(Err(e)) => {
+                    tracing::error!(%id, error = format!("{e:#}"), "cannot save the final image");
+                    (None, false, seq)
+                }
+                Err(e) => {
+                    tracing::error!(%id, error = %e, "cannot save the final image");
+                    (None, false, seq)
+                }
+            };
+            if has_image {
+                state.metrics.frames_published.fetch_add(1, Ordering::Relaxed);
+            }
+            let f = Finish {
+                status,
+                progress: &pv,
+                error_estimate: err,
+                warnings: &warnings,
+                error: None,
+                frames,
+                has_image,
+                at: now,
+            };
+            tracing::info!(%id, status = status.as_str(), spp = progress.spp, "job finished");
+            live.state.send_modify(|v| v.frames = frames);
+            state.store.finish(id, &f).await.map(|_| (status, None, pv, err, has_image))
+        }
+    };
+    match outcome {
+        Ok((status, failure, progress, err, has_image)) => {
+            live.state.send_modify(|v| {
+                v.status = status;
+                v.error = failure;
+                v.progress = progress;
+                if err.is_some() {
+                    v.error_estimate = err;
+                }
+                v.has_image = has_image;
+                v.finished_at = Some(rfc3339(now));
+            });
+        }
+        Err(e) => {
+            // The store could not record the end: the job stays "running"
+            // there and is requeued on the next start.
+            tracing::error!(%id, error = format!("{e:#}"), "cannot record the end of a job");
+        }
+    }
+    state.metrics.running_samples_per_s.lock().map(|mut m| m.remove(&id)).ok();
+    state.remove_live(id);
+}
+
+fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}
+
+/// The server's observer of one render.
+pub struct JobObserver {
+    inner: Arc<Inner>,
+    live: Arc<Live>,
+    settings: Settings,
+    interval: Duration,
+    last_frame: Option<Instant>,
+    seq: u64,
+    last_paths: u64,
+    progress: ProgressView,
+    error: Option<ErrorView>,
+}
+
+impl Observer for JobObserver {
+    fn on_pass(&mut self, p: &Progress, film: &Film) {
+        let done = p.spp_target.is_some_and(|t| p.spp >= t);
+        let due = self.last_frame.is_none_or(|t| t.elapsed() >= self.interval);
+        self.progress = ProgressView::from_render(p, &self.settings);
+        let m = &self.inner.metrics;
+        m.samples_total
+            .fetch_add(p.paths.saturating_sub(self.last_paths), Ordering::Relaxed);
+        self.last_paths = p.paths;
+        if let Ok(mut rates) = m.running_samples_per_s.lock() {
+            rates.insert(self.live.id, p.samples_per_s);
+        }
+        // The last pass's frame is published by the job's end, with the
+        // final image.
+        let mut frame = None;
+        if due && !done {
+            let snap = film.snapshot();
+            self.error = ErrorView::from_estimate(snap.error());
+            match Frame::new(self.seq + 1, film.spp, snap.mean) {
+                Ok(f) => {
+                    self.seq += 1;
+                    self.last_frame = Some(Instant::now());
+                    frame = Some(Arc::new(f));
+                    m.frames_published.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => tracing::warn!(id = %self.live.id, error = %e, "cannot encode a frame"),
+            }
+        }
+        let (progress, error, seq) = (self.progress.clone(), self.error, self.seq);
+        if let Some(f) = frame {
+            self.live.frame.send_replace(Some(f));
+        }
+        self.live.state.send_modify(|v| {
+            v.progress = progress;
+            v.error_estimate = error;
+            v.frames = seq;
+            v.has_image = seq > 0;
+        });
+    }
+
+    fn cancelled(&self) -> bool {
+        self.live.cancel.load(Ordering::Relaxed) || self.inner.stopping.load(Ordering::Relaxed)
+    }
+}
