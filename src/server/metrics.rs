@@ -39,7 +39,7 @@ impl Metrics {
         let rate: f64 = self
             .running_samples_per_s
             .lock()
-            .map(|m| m.values().sum())
+            .map(|m| m.values().fold(0.0, |a, b| a + b))
             .unwrap_or(0.0);
         let gauges = [
             ("radiant_samples_per_second", "Camera samples per second of the running jobs.", format!("{rate}")),

@@ -106,6 +106,8 @@ impl Default for Limits {
 #[derive(Debug, Clone)]
 pub struct Config {
     pub data_dir: PathBuf,
+    /// Jobs rendered at once; 0 starts no workers (jobs only queue: for
+    /// tests of the queue itself).
     pub concurrency: usize,
     /// Render threads; None for every core.
     pub threads: Option<usize>,
@@ -305,6 +307,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|_| "radiant=info,tower_http=warn".into()),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
