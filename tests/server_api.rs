@@ -46,7 +46,10 @@ async fn whole_lifecycle_of_a_job() {
     assert!(exr.starts_with(EXR_MAGIC));
     let img = radiant::image::decode_exr(&exr).unwrap();
     assert_eq!((img.width, img.height), (32, 32));
-    assert!(img.data.iter().any(|p| p[0] > 0.0), "the Cornell box is lit");
+    assert!(
+        img.data.iter().any(|p| p[0] > 0.0),
+        "the Cornell box is lit"
+    );
 
     let (s, list) = get_json(&router, "/v1/jobs?status=completed").await;
     assert_eq!(s, StatusCode::OK);
@@ -81,7 +84,10 @@ async fn cancel_while_running_keeps_the_last_frame() {
     let (s, job) = post_json(&router, &long()).await;
     assert_eq!(s, StatusCode::CREATED);
     let id = job["id"].as_str().unwrap().to_string();
-    let running = wait_job(&router, &id, |v| v["status"] == "running" && v["has_image"] == true).await;
+    let running = wait_job(&router, &id, |v| {
+        v["status"] == "running" && v["has_image"] == true
+    })
+    .await;
     assert!(running["progress"]["eta_s"].as_f64().unwrap() > 0.0);
     let (s, live_png) = get(&router, &format!("/v1/jobs/{id}/image.png")).await;
     assert_eq!(s, StatusCode::OK);
@@ -198,7 +204,12 @@ async fn higher_priority_runs_first() {
     assert_eq!(high["priority"], 7);
     delete(&router, &format!("/v1/jobs/{blocker}")).await;
     let low = wait_job(&router, low["id"].as_str().unwrap(), status_is("completed")).await;
-    let high = wait_job(&router, high["id"].as_str().unwrap(), status_is("completed")).await;
+    let high = wait_job(
+        &router,
+        high["id"].as_str().unwrap(),
+        status_is("completed"),
+    )
+    .await;
     // RFC 3339 UTC strings of one format sort as times.
     assert!(
         high["started_at"].as_str().unwrap() <= low["started_at"].as_str().unwrap(),
@@ -257,7 +268,10 @@ async fn every_bad_request_gets_a_clear_json_error() {
         if let Some(p) = path {
             assert_eq!(err["error"]["path"], p, "{what}: {err}");
         }
-        assert!(!err["error"]["message"].as_str().unwrap_or("").is_empty(), "{what}: {err}");
+        assert!(
+            !err["error"]["message"].as_str().unwrap_or("").is_empty(),
+            "{what}: {err}"
+        );
         check_schema(&spec, "Error", &err);
     }
 
@@ -269,21 +283,66 @@ async fn every_bad_request_gets_a_clear_json_error() {
             .unwrap(),
     )
     .await;
-    assert_eq!(s, StatusCode::UNSUPPORTED_MEDIA_TYPE, "{}", String::from_utf8_lossy(&b));
+    assert_eq!(
+        s,
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        "{}",
+        String::from_utf8_lossy(&b)
+    );
 
     let missing = uuid::Uuid::new_v4();
     let gets: Vec<(String, StatusCode, &str)> = vec![
-        (format!("/v1/jobs/{missing}"), StatusCode::NOT_FOUND, "job_not_found"),
-        ("/v1/jobs/not-a-uuid".into(), StatusCode::NOT_FOUND, "job_not_found"),
-        (format!("/v1/jobs/{missing}/image.png"), StatusCode::NOT_FOUND, "job_not_found"),
-        (format!("/v1/jobs/{missing}/image.exr"), StatusCode::NOT_FOUND, "job_not_found"),
-        (format!("/v1/jobs/{missing}/frames"), StatusCode::NOT_FOUND, "job_not_found"),
-        (format!("/v1/jobs/{missing}/events"), StatusCode::NOT_FOUND, "job_not_found"),
+        (
+            format!("/v1/jobs/{missing}"),
+            StatusCode::NOT_FOUND,
+            "job_not_found",
+        ),
+        (
+            "/v1/jobs/not-a-uuid".into(),
+            StatusCode::NOT_FOUND,
+            "job_not_found",
+        ),
+        (
+            format!("/v1/jobs/{missing}/image.png"),
+            StatusCode::NOT_FOUND,
+            "job_not_found",
+        ),
+        (
+            format!("/v1/jobs/{missing}/image.exr"),
+            StatusCode::NOT_FOUND,
+            "job_not_found",
+        ),
+        (
+            format!("/v1/jobs/{missing}/frames"),
+            StatusCode::NOT_FOUND,
+            "job_not_found",
+        ),
+        (
+            format!("/v1/jobs/{missing}/events"),
+            StatusCode::NOT_FOUND,
+            "job_not_found",
+        ),
         ("/v1/nothing".into(), StatusCode::NOT_FOUND, "not_found"),
-        ("/v1/jobs?status=done".into(), StatusCode::BAD_REQUEST, "invalid_query"),
-        ("/v1/jobs?limit=0".into(), StatusCode::BAD_REQUEST, "invalid_query"),
-        ("/v1/jobs?limit=ten".into(), StatusCode::BAD_REQUEST, "invalid_query"),
-        ("/v1/jobs?colour=red".into(), StatusCode::BAD_REQUEST, "invalid_query"),
+        (
+            "/v1/jobs?status=done".into(),
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+        ),
+        (
+            "/v1/jobs?limit=0".into(),
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+        ),
+        (
+            "/v1/jobs?limit=ten".into(),
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+        ),
+        (
+            "/v1/jobs?colour=red".into(),
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+        ),
     ];
     for (uri, status, code) in gets {
         let (s, err) = get_json(&router, &uri).await;
@@ -300,8 +359,21 @@ async fn every_bad_request_gets_a_clear_json_error() {
     let (s, err) = delete(&router, &format!("/v1/jobs/{missing}")).await;
     assert_eq!(s, StatusCode::NOT_FOUND);
     assert_eq!(err["error"]["code"], "job_not_found");
-    for (method, uri) in [("PUT", "/v1/jobs"), ("PATCH", "/v1/jobs/x"), ("POST", "/healthz"), ("DELETE", "/v1/scenes")] {
-        let (s, h, b) = call(&router, Request::builder().method(method).uri(uri).body(Body::empty()).unwrap()).await;
+    for (method, uri) in [
+        ("PUT", "/v1/jobs"),
+        ("PATCH", "/v1/jobs/x"),
+        ("POST", "/healthz"),
+        ("DELETE", "/v1/scenes"),
+    ] {
+        let (s, h, b) = call(
+            &router,
+            Request::builder()
+                .method(method)
+                .uri(uri)
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await;
         assert_eq!(s, StatusCode::METHOD_NOT_ALLOWED, "{method} {uri}");
         assert!(h.contains_key("allow"), "{method} {uri}: an Allow header");
         let err: Value = serde_json::from_slice(&b).unwrap();
@@ -330,12 +402,21 @@ async fn a_completed_job_cannot_be_canceled_and_warnings_are_reported() {
         "shapes": [{"type": "quad", "material": "w"}],
         "lights": [{"type": "point", "position": [0, 0, 1], "intensity": 1}]
     });
-    let (s, w) = post_json(&router, &json!({"scene": scene, "settings": {"spp": 2, "strategy": "bsdf"}})).await;
+    let (s, w) = post_json(
+        &router,
+        &json!({"scene": scene, "settings": {"spp": 2, "strategy": "bsdf"}}),
+    )
+    .await;
     assert_eq!(s, StatusCode::CREATED, "{w}");
     assert_eq!(w["scene"], Value::Null);
     let w = wait_job(&router, w["id"].as_str().unwrap(), status_is("completed")).await;
     let warnings = w["warnings"].as_array().unwrap();
-    assert!(warnings.iter().any(|m| m.as_str().unwrap().contains("point light")), "{w}");
+    assert!(
+        warnings
+            .iter()
+            .any(|m| m.as_str().unwrap().contains("point light")),
+        "{w}"
+    );
     let (s, _) = post_json(&router, &tiny(2)).await;
     assert_eq!(s, StatusCode::CREATED);
     state.shutdown().await;
@@ -359,14 +440,21 @@ async fn router_and_spec_agree_and_service_routes_match_their_schemas() {
         .iter()
         .map(|(m, p)| (m.to_string(), p.to_string()))
         .collect();
-    assert_eq!(in_spec, in_router, "openapi.yaml and the router list the same operations");
+    assert_eq!(
+        in_spec, in_router,
+        "openapi.yaml and the router list the same operations"
+    );
 
     // Every operation is served by the router: no route-level 404 or 405.
     let (_, job) = post_json(&router, &tiny(2)).await;
     let id = job["id"].as_str().unwrap();
     for (method, path) in &in_router {
         let uri = path.replace("{id}", id);
-        let body = if method == "POST" { Body::from(tiny(2).to_string()) } else { Body::empty() };
+        let body = if method == "POST" {
+            Body::from(tiny(2).to_string())
+        } else {
+            Body::empty()
+        };
         let req = Request::builder()
             .method(method.as_str())
             .uri(&uri)
@@ -374,22 +462,42 @@ async fn router_and_spec_agree_and_service_routes_match_their_schemas() {
             .body(body)
             .unwrap();
         // Streams of a queued job stay open: only look at the head.
-        let resp = tower::ServiceExt::oneshot(router.clone(), req).await.unwrap();
-        assert_ne!(resp.status(), StatusCode::METHOD_NOT_ALLOWED, "{method} {uri}");
+        let resp = tower::ServiceExt::oneshot(router.clone(), req)
+            .await
+            .unwrap();
+        assert_ne!(
+            resp.status(),
+            StatusCode::METHOD_NOT_ALLOWED,
+            "{method} {uri}"
+        );
         if resp.status() == StatusCode::NOT_FOUND {
-            let b = axum::body::to_bytes(resp.into_body(), usize::MAX).await.unwrap();
+            let b = axum::body::to_bytes(resp.into_body(), usize::MAX)
+                .await
+                .unwrap();
             let err: Value = serde_json::from_slice(&b).unwrap();
-            assert_ne!(err["error"]["code"], "not_found", "{method} {uri} has no route");
+            assert_ne!(
+                err["error"]["code"], "not_found",
+                "{method} {uri} has no route"
+            );
         }
         // Every documented status of the operation is a real one.
         let op = &spec["paths"][path][method.to_lowercase()];
-        assert!(op["responses"].as_object().unwrap().keys().all(|k| k.parse::<u16>().is_ok()));
+        assert!(op["responses"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .all(|k| k.parse::<u16>().is_ok()));
     }
 
     let (s, scenes) = get_json(&router, "/v1/scenes").await;
     assert_eq!(s, StatusCode::OK);
     check_schema(&spec, "SceneList", &scenes);
-    let names: Vec<&str> = scenes["scenes"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = scenes["scenes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
     assert!(names.contains(&"cornell-box"), "{names:?}");
     let (s, health) = get_json(&router, "/healthz").await;
     assert_eq!(s, StatusCode::OK);

@@ -40,7 +40,10 @@ pub fn long() -> Value {
     json!({"scene": "cornell-box", "settings": {"spp": 60000, "resolution": [32, 32]}})
 }
 
-pub async fn call(router: &Router, req: Request<Body>) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
+pub async fn call(
+    router: &Router,
+    req: Request<Body>,
+) -> (StatusCode, axum::http::HeaderMap, Vec<u8>) {
     let resp = router.clone().oneshot(req).await.unwrap();
     let status = resp.status();
     let headers = resp.headers().clone();
@@ -98,7 +101,8 @@ pub const EXR_MAGIC: &[u8] = &[0x76, 0x2f, 0x31, 0x01];
 
 /// The spec as JSON.
 pub fn spec() -> Value {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml")).unwrap();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml")).unwrap();
     serde_yaml::from_str(&text).unwrap()
 }
 
@@ -111,5 +115,8 @@ pub fn check_schema(spec: &Value, name: &str, instance: &Value) {
         .iter_errors(instance)
         .map(|e| format!("{} at {}", e, e.instance_path))
         .collect();
-    assert!(errors.is_empty(), "{name} does not match the spec: {errors:?}\n{instance}");
+    assert!(
+        errors.is_empty(),
+        "{name} does not match the spec: {errors:?}\n{instance}"
+    );
 }

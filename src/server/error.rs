@@ -92,9 +92,7 @@ impl IntoResponse for ApiError {
             | ApiError::Conflict { code, message } => (code, message, None),
             ApiError::MethodNotAllowed { message } => ("method_not_allowed", message, None),
             ApiError::PayloadTooLarge { message } => ("payload_too_large", message, None),
-            ApiError::UnsupportedMediaType { message } => {
-                ("unsupported_media_type", message, None)
-            }
+            ApiError::UnsupportedMediaType { message } => ("unsupported_media_type", message, None),
             ApiError::Unprocessable {
                 code,
                 message,
@@ -114,7 +112,9 @@ impl IntoResponse for ApiError {
                 path,
             },
         })
-        .unwrap_or_else(|_| b"{\"error\":{\"code\":\"internal\",\"message\":\"internal server error\"}}".to_vec());
+        .unwrap_or_else(|_| {
+            b"{\"error\":{\"code\":\"internal\",\"message\":\"internal server error\"}}".to_vec()
+        });
         let mut resp = (status, body).into_response();
         resp.headers_mut().insert(
             header::CONTENT_TYPE,

@@ -163,7 +163,16 @@ async fn run_job(state: &AppState, job: Claimed) {
     let live2 = live.clone();
     let handle = tokio::task::spawn_blocking(move || {
         let run = AssertUnwindSafe(move || {
-            pool.install(|| execute(&scene_value, &settings, &limits, pass_seconds, observer, &live2))
+            pool.install(|| {
+                execute(
+                    &scene_value,
+                    &settings,
+                    &limits,
+                    pass_seconds,
+                    observer,
+                    &live2,
+                )
+            })
         });
         std::panic::catch_unwind(run).unwrap_or_else(|panic| {
             let msg = panic
@@ -280,9 +289,15 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
                 has_image: false,
                 at: now,
             };
-            state.store.finish(id, &f).await.map(|_| (Status::Failed, Some(failure), progress, None, false))
+            state
+                .store
+                .finish(id, &f)
+                .await
+                .map(|_| (Status::Failed, Some(failure), progress, None, false))
         }
-        Ran::Done { cancelled: true, .. } if !user_cancel => {
+        Ran::Done {
+            cancelled: true, ..
+        } if !user_cancel => {
             // The server is stopping: the job starts again next time.
             tracing::info!(%id, "job requeued (shutdown)");
             if let Err(e) = state.store.requeue(id).await {
@@ -301,7 +316,11 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
             cancelled,
             observer,
         } => {
-            let status = if cancelled { Status::Canceled } else { Status::Completed };
+            let status = if cancelled {
+                Status::Canceled
+            } else {
+                Status::Completed
+            };
             let has_pixels = film.spp > 0 || film.chunk_spp.iter().any(|c| *c > 0);
             let mut pv = if progress.passes > 0 {
                 ProgressView::from_render(&progress, &observer.settings)
@@ -316,21 +335,22 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
             let dir = state.store.job_dir(id);
             let live2 = live.clone();
             // The final images: files first, then the store says they exist.
-            let saved = tokio::task::spawn_blocking(move || -> anyhow::Result<Option<ErrorView>> {
-                if !has_pixels {
-                    return Ok(None);
-                }
-                let snap = film.snapshot();
-                let err = ErrorView::from_estimate(snap.error());
-                let frame = Arc::new(Frame::new(seq + 1, film.spp, snap.mean)?);
-                let exr = frame.exr_blocking().map_err(|e| anyhow::anyhow!(e))?;
-                std::fs::create_dir_all(&dir)?;
-                write_atomic(&dir.join("image.png"), &frame.png)?;
-                write_atomic(&dir.join("image.exr"), &exr)?;
-                live2.frame.send_replace(Some(frame));
-                Ok(err)
-            })
-            .await;
+            let saved =
+                tokio::task::spawn_blocking(move || -> anyhow::Result<Option<ErrorView>> {
+                    if !has_pixels {
+                        return Ok(None);
+                    }
+                    let snap = film.snapshot();
+                    let err = ErrorView::from_estimate(snap.error());
+                    let frame = Arc::new(Frame::new(seq + 1, film.spp, snap.mean)?);
+                    let exr = frame.exr_blocking().map_err(|e| anyhow::anyhow!(e))?;
+                    std::fs::create_dir_all(&dir)?;
+                    write_atomic(&dir.join("image.png"), &frame.png)?;
+                    write_atomic(&dir.join("image.exr"), &exr)?;
+                    live2.frame.send_replace(Some(frame));
+                    Ok(err)
+                })
+                .await;
             let (err, has_image, frames) = match saved {
                 Ok(Ok(err)) => (err, has_pixels, seq + u64::from(has_pixels)),
                 Ok(Err(e)) => {
@@ -343,7 +363,10 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
                 }
             };
             if has_image {
-                state.metrics.frames_published.fetch_add(1, Ordering::Relaxed);
+                state
+                    .metrics
+                    .frames_published
+                    .fetch_add(1, Ordering::Relaxed);
             }
             let f = Finish {
                 status,
@@ -357,7 +380,11 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
             };
             tracing::info!(%id, status = status.as_str(), spp = progress.spp, "job finished");
             live.state.send_modify(|v| v.frames = frames);
-            state.store.finish(id, &f).await.map(|_| (status, None, pv, err, has_image))
+            state
+                .store
+                .finish(id, &f)
+                .await
+                .map(|_| (status, None, pv, err, has_image))
         }
     };
     match outcome {
@@ -379,7 +406,12 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
             tracing::error!(%id, error = format!("{e:#}"), "cannot record the end of a job");
         }
     }
-    state.metrics.running_samples_per_s.lock().map(|mut m| m.remove(&id)).ok();
+    state
+        .metrics
+        .running_samples_per_s
+        .lock()
+        .map(|mut m| m.remove(&id))
+        .ok();
     state.remove_live(id);
 }
 

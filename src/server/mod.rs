@@ -179,7 +179,10 @@ pub async fn start(config: Config) -> anyhow::Result<AppState> {
     let store = store::Store::open(&config.data_dir).await?;
     let requeued = store.recover().await.context("cannot recover jobs")?;
     if requeued > 0 {
-        tracing::info!(requeued, "jobs left running by the last run are queued again");
+        tracing::info!(
+            requeued,
+            "jobs left running by the last run are queued again"
+        );
     }
     let mut builder = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}"));
     if let Some(n) = config.threads {
@@ -261,11 +264,20 @@ impl AppState {
         self.begin_shutdown();
         let workers = std::mem::take(&mut *self.workers.lock().unwrap_or_else(|e| e.into_inner()));
         for w in workers {
-            if tokio::time::timeout(Duration::from_secs(10), w).await.is_err() {
+            if tokio::time::timeout(Duration::from_secs(10), w)
+                .await
+                .is_err()
+            {
                 tracing::warn!("a worker did not stop in time");
             }
         }
         self.store.close().await;
+    }
+
+    /// A receiver that turns true when shutdown begins (for a server loop
+    /// started outside [`run`], e.g. in tests).
+    pub fn shutdown_signal(&self) -> watch::Receiver<bool> {
+        self.shutdown.subscribe()
     }
 
     /// Signals everything to stop (streams end, renders cancel).
@@ -317,10 +329,12 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
 }
 
 async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    let addr: SocketAddr = args
-        .addr
-        .parse()
-        .with_context(|| format!("--addr {:?} is not an address like 127.0.0.1:8080", args.addr))?;
+    let addr: SocketAddr = args.addr.parse().with_context(|| {
+        format!(
+            "--addr {:?} is not an address like 127.0.0.1:8080",
+            args.addr
+        )
+    })?;
     let state = start(Config::from(&args)).await?;
     let listener = tokio::net::TcpListener::bind(addr)
         .await

@@ -124,7 +124,12 @@ async fn create(
     })?;
     if let Some(ct) = headers.get(header::CONTENT_TYPE) {
         let ct = ct.to_str().unwrap_or("");
-        let mime = ct.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+        let mime = ct
+            .split(';')
+            .next()
+            .unwrap_or("")
+            .trim()
+            .to_ascii_lowercase();
         if mime != "application/json" && !mime.ends_with("+json") {
             return Err(ApiError::UnsupportedMediaType {
                 message: format!("the body must be application/json, not {ct:?}"),
@@ -284,7 +289,10 @@ async fn cancel_job(
         Status::Canceled => Ok(Json(v)),
         s => Err(ApiError::Conflict {
             code: "not_cancelable",
-            message: format!("job {id} is {}: only queued and running jobs can be canceled", s.as_str()),
+            message: format!(
+                "job {id} is {}: only queued and running jobs can be canceled",
+                s.as_str()
+            ),
         }),
     }
 }
@@ -365,7 +373,10 @@ async fn image(
     state.metrics.frames_served.fetch_add(1, Ordering::Relaxed);
     let mut resp = Response::new(Body::from(bytes));
     let h = resp.headers_mut();
-    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(format.content_type()));
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.content_type()),
+    );
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     if let Ok(v) = HeaderValue::from_str(&format!("inline; filename=\"{id}.{}\"", format.ext())) {
         h.insert(header::CONTENT_DISPOSITION, v);
@@ -415,7 +426,10 @@ async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
     let by_status = state.store.count_by_status().await?;
     let text = state.metrics.render(&by_status);
     Ok((
-        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
         text,
     )
         .into_response())

@@ -254,7 +254,11 @@ impl Store {
              WHERE id = ? AND status = 'running'",
         )
         .bind(serde_json::to_string(progress)?)
-        .bind(error_estimate.map(|e| serde_json::to_string(&e)).transpose()?)
+        .bind(
+            error_estimate
+                .map(|e| serde_json::to_string(&e))
+                .transpose()?,
+        )
         .bind(serde_json::to_string(warnings)?)
         .bind(frames as i64)
         .bind(id.to_string())

@@ -100,7 +100,11 @@ pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
         })?,
     };
     settings.validate().map_err(|e| {
-        ApiError::unprocessable("invalid_settings", format!("/settings/{}", e.key), e.message)
+        ApiError::unprocessable(
+            "invalid_settings",
+            format!("/settings/{}", e.key),
+            e.message,
+        )
     })?;
     let priority = req.priority.unwrap_or(0);
     if !PRIORITY_RANGE.contains(&priority) {
@@ -136,9 +140,8 @@ fn check_limits(
     res_path: &str,
     limits: &Limits,
 ) -> Result<(), ApiError> {
-    let over = |path: &str, message: String| {
-        Err(ApiError::unprocessable("limit_exceeded", path, message))
-    };
+    let over =
+        |path: &str, message: String| Err(ApiError::unprocessable("limit_exceeded", path, message));
     if w > limits.max_dimension || h > limits.max_dimension {
         return over(
             res_path,
@@ -161,7 +164,10 @@ fn check_limits(
         if spp > limits.max_spp {
             return over(
                 "/settings/spp",
-                format!("spp {spp} is over this server's limit of {}", limits.max_spp),
+                format!(
+                    "spp {spp} is over this server's limit of {}",
+                    limits.max_spp
+                ),
             );
         }
     }
