@@ -106,8 +106,15 @@ impl TriChunk {
         let pos = u.simd_gt(zero) | v.simd_gt(zero) | w.simd_gt(zero);
         let det = u + v + w;
         let t = (u * az + v * bz + w * cz) / det;
+        let dt = crate::render::shape::delta_t(
+            ax.abs().max(bx.abs()).max(cx.abs()),
+            ay.abs().max(by.abs()).max(cy.abs()),
+            az.abs().max(bz.abs()).max(cz.abs()),
+            u.abs().max(v.abs()).max(w.abs()),
+            det.abs(),
+        );
         let inside = !(neg & pos) & !on_edge & !det.simd_eq(zero);
-        let ok = inside & t.simd_gt(zero) & t.simd_lt(f32x8::splat(t_max));
+        let ok = inside & t.simd_gt(dt) & t.simd_lt(f32x8::splat(t_max));
         let hits = ok.to_bitmask();
         let (b1, b2) = if hits != 0 {
             ((v / det).to_array(), (w / det).to_array())
@@ -207,7 +214,7 @@ impl Accel {
         }
         let boxes: Vec<Bounded> = prims
             .iter()
-            .map(|p| Bounded(prim_aabb(p, &spheres, &disks)))
+            .map(|p| Bounded(padded(prim_aabb(p, &spheres, &disks))))
             .collect();
         let bvh = obvhs::cwbvh::builder::build_cwbvh(
             &boxes,
@@ -400,6 +407,15 @@ impl Accel {
                 .is_some()
         })
     }
+}
+
+/// The box grown by a few ulps of its coordinates: obvhs' slab test is not
+/// conservative, and a ray through a shared edge or vertex must not be culled
+/// by the rounding of a box exactly through it.
+fn padded(b: Aabb) -> Aabb {
+    let m = b.min.abs().max(b.max.abs()).max_element();
+    let pad = Vec3A::splat(m * 1e-6 + f32::MIN_POSITIVE);
+    Aabb::new(b.min - pad, b.max + pad)
 }
 
 fn prim_aabb(p: &Prim, spheres: &[Sphere], disks: &[Disk]) -> Aabb {

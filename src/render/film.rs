@@ -120,11 +120,13 @@ impl Film {
             if spp > 0 {
                 for k in 0..3 {
                     let m = a.sum[k] / n;
-                    mean.data[i][k] = m as f32;
+                    // Saturate: a variance past f32's range (samples near
+                    // f32::MAX) stays a huge finite number, not ∞.
+                    mean.data[i][k] = (m as f32).clamp(-f32::MAX, f32::MAX);
                     if spp > 1 {
                         // Unbiased sample variance, divided by n for the mean.
                         let s2 = ((a.sum2[k] - n * m * m) / (n - 1.0)).max(0.0);
-                        variance.data[i][k] = (s2 / n) as f32;
+                        variance.data[i][k] = ((s2 / n) as f32).min(f32::MAX);
                     }
                 }
             }

@@ -1,9 +1,12 @@
 //! Rays, shading frames and robust ray spawning.
 //!
-//! Spawned rays start from a point pushed off the surface along the geometric
-//! normal by a few ULPs of its coordinates (Wächter & Binder, "A Fast and
-//! Robust Method for Avoiding Self-Intersection", Ray Tracing Gems ch. 6), so
-//! no fixed epsilon is needed at any scene scale or distance from the origin.
+//! Every surface point carries a conservative bound on the floating-point
+//! error of its computation (pbrt-v4's approach, Pharr et al. ch. 6.8). A
+//! spawned ray starts from the point pushed along the geometric normal just
+//! past that bound and rounded away from the surface, so it can never start
+//! on the wrong side. The bound scales with the coordinates that produced the
+//! point, so the offset is right at every scene scale and distance from the
+//! origin — no fixed epsilon, no fixed "near the origin" threshold.
 
 use glam::Vec3;
 
@@ -53,39 +56,71 @@ impl Frame {
     }
 }
 
-/// Offsets `p` along the geometric normal `ng` (pointing to the side the new
-/// ray leaves on) by an amount that scales with the magnitude of `p`'s
-/// coordinates: integer ULP steps far from the origin, a tiny absolute step
-/// near it.
+/// γ(n) = n·u/(1 − n·u), u = 2⁻²⁴: the bound on the relative error of n
+/// chained f32 operations (Higham).
 #[inline]
-pub fn offset_ray_origin(p: Vec3, ng: Vec3) -> Vec3 {
-    const ORIGIN: f32 = 1.0 / 32.0;
-    const FLOAT_SCALE: f32 = 1.0 / 65536.0;
-    const INT_SCALE: f32 = 256.0;
-    let of_i = (ng * INT_SCALE).to_array().map(|v| v as i32);
-    let pa = p.to_array();
-    let mut out = [0.0f32; 3];
-    for k in 0..3 {
-        let bits = pa[k].to_bits() as i32;
-        let step = if pa[k] < 0.0 { -of_i[k] } else { of_i[k] };
-        let p_i = f32::from_bits(bits.wrapping_add(step) as u32);
-        out[k] = if pa[k].abs() < ORIGIN {
-            pa[k] + FLOAT_SCALE * ng.to_array()[k]
-        } else {
-            p_i
-        };
-    }
-    Vec3::from_array(out)
+pub const fn gamma(n: i32) -> f32 {
+    let u = f32::EPSILON * 0.5;
+    (n as f32 * u) / (1.0 - n as f32 * u)
 }
 
-/// Offset origin for a ray from `p` (geometric normal `ng`) towards `w`.
+/// The next float above `v` (towards +∞).
 #[inline]
-pub fn spawn_origin(p: Vec3, ng: Vec3, w: Vec3) -> Vec3 {
-    if w.dot(ng) >= 0.0 {
-        offset_ray_origin(p, ng)
-    } else {
-        offset_ray_origin(p, -ng)
+pub fn next_up(v: f32) -> f32 {
+    if v.is_infinite() && v > 0.0 {
+        return v;
     }
+    let v = if v == -0.0 { 0.0 } else { v };
+    let bits = v.to_bits();
+    f32::from_bits(if v >= 0.0 { bits + 1 } else { bits - 1 })
+}
+
+/// The next float below `v` (towards −∞).
+#[inline]
+pub fn next_down(v: f32) -> f32 {
+    -next_up(-v)
+}
+
+/// Spawn origin for a ray from `p` (absolute error bound `p_err` per
+/// component, geometric normal `n`) leaving towards `w`.
+#[inline]
+pub fn spawn_origin(p: Vec3, p_err: Vec3, n: Vec3, w: Vec3) -> Vec3 {
+    let d = n.abs().dot(p_err);
+    let mut offset = n * d;
+    if w.dot(n) < 0.0 {
+        offset = -offset;
+    }
+    let po = p + offset;
+    // Round away from p, so the offset survives the addition's rounding.
+    let round = |q: f32, o: f32| {
+        if o > 0.0 {
+            next_up(q)
+        } else if o < 0.0 {
+            next_down(q)
+        } else {
+            q
+        }
+    };
+    Vec3::new(
+        round(po.x, offset.x),
+        round(po.y, offset.y),
+        round(po.z, offset.z),
+    )
+}
+
+/// Error bound of b0·p0 + b1·p1 + b2·p2 (a point from barycentrics).
+#[inline]
+pub fn barycentric_error(p: &[Vec3; 3], b0: f32, b1: f32, b2: f32) -> Vec3 {
+    ((p[0] * b0).abs() + (p[1] * b1).abs() + (p[2] * b2).abs()) * gamma(7)
+}
+
+/// Error bound of an affine transform of `local` (pbrt's transform error).
+#[inline]
+pub fn affine_error(m: &glam::Affine3A, local: Vec3) -> Vec3 {
+    let a = m.matrix3;
+    let t: Vec3 = m.translation.into();
+    let (c0, c1, c2): (Vec3, Vec3, Vec3) = (a.x_axis.into(), a.y_axis.into(), a.z_axis.into());
+    ((c0 * local.x).abs() + (c1 * local.y).abs() + (c2 * local.z).abs() + t.abs()) * gamma(3)
 }
 
 /// Maximum component.
@@ -122,14 +157,28 @@ mod tests {
     }
 
     #[test]
-    fn offset_moves_to_the_normal_side_at_every_scale() {
+    fn spawn_moves_to_the_side_of_w_at_every_scale() {
         for scale in [1e-4f32, 1.0, 1e5, 1e6] {
             let p = Vec3::new(0.7, -0.3, 0.2) * scale;
+            let err = p.abs() * gamma(7);
             let n = Vec3::new(0.0, 0.0, 1.0);
-            let q = offset_ray_origin(p, n);
-            assert!(q.z > p.z, "scale {scale}: {q:?} vs {p:?}");
-            let q = offset_ray_origin(p, -n);
-            assert!(q.z < p.z, "scale {scale}");
+            let q = spawn_origin(p, err, n, n);
+            assert!(q.z > p.z + err.z, "scale {scale}: {q:?} vs {p:?}");
+            let q = spawn_origin(p, err, n, -n);
+            assert!(q.z < p.z - err.z, "scale {scale}");
+            // The offset is a few ulps of the point, not a fixed distance.
+            assert!(
+                (q.z - p.z).abs() < 1e-5 * scale,
+                "scale {scale}: {}",
+                q.z - p.z
+            );
         }
+    }
+
+    #[test]
+    fn next_float() {
+        assert!(next_up(1.0) > 1.0 && next_down(1.0) < 1.0);
+        assert!(next_up(0.0) > 0.0 && next_down(0.0) < 0.0);
+        assert!(next_up(-1.0) > -1.0);
     }
 }

@@ -170,7 +170,7 @@ pub fn li<S: Sampler, const ST: u8>(
                 let wi_l = frame.to_local(ls.wi);
                 let f = material.eval(wo_l, wi_l);
                 if f != Vec3::ZERO && ls.wi.dot(it.ng) > 0.0 {
-                    let o = spawn_origin(it.p, it.ng, ls.wi);
+                    let o = spawn_origin(it.p, it.p_err, it.ng, ls.wi);
                     let shadow = match ls.target {
                         Some(y) => Ray {
                             o,
@@ -232,7 +232,7 @@ pub fn li<S: Sampler, const ST: u8>(
             beta /= q;
         }
         depth += 1;
-        ray = Ray::new(spawn_origin(it.p, it.ng, wi), wi);
+        ray = Ray::new(spawn_origin(it.p, it.p_err, it.ng, wi), wi);
     }
     l
 }

@@ -7,7 +7,7 @@
 //! inside). [`Lights::pdf`] returns the same density for a direction that
 //! BSDF sampling found, so the two can be combined by MIS.
 
-use super::geometry::{luminance, offset_ray_origin, Ray};
+use super::geometry::{affine_error, barycentric_error, gamma, luminance, spawn_origin, Ray};
 use super::shape::{Disk, Sphere};
 use super::warp;
 use glam::{Vec2, Vec3};
@@ -173,7 +173,7 @@ impl Light {
                         return Some(sample);
                     }
                 }
-                let (y, ny) = emitter.sample_area(u);
+                let (y, ny, y_err) = emitter.sample_area(u);
                 let d = y - p;
                 let dist2 = d.length_squared();
                 if dist2 == 0.0 {
@@ -193,7 +193,7 @@ impl Light {
                     li: *le,
                     pdf,
                     delta: false,
-                    target: Some(offset_ray_origin(y, ny)),
+                    target: Some(spawn_origin(y, y_err, ny, -wi)),
                 })
             }
         }
@@ -236,9 +236,10 @@ impl Emitter {
         }
     }
 
-    /// A uniformly distributed point on the emitter and its front normal.
+    /// A uniformly distributed point on the emitter.
     #[inline]
-    fn sample_area(&self, u: Vec2) -> (Vec3, Vec3) {
+    /// Returns the point, its front normal and the point's error bound.
+    fn sample_area(&self, u: Vec2) -> (Vec3, Vec3, Vec3) {
         match self {
             Emitter::Triangles {
                 tris,
@@ -258,15 +259,21 @@ impl Emitter {
                 let ux = ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
                 let t = &tris[i];
                 let b = warp::uniform_triangle(Vec2::new(ux, u.y));
-                let y = t[0] * (1.0 - b.x - b.y) + t[1] * b.x + t[2] * b.y;
-                (y, normals[i])
+                let b0 = 1.0 - b.x - b.y;
+                let y = t[0] * b0 + t[1] * b.x + t[2] * b.y;
+                (y, normals[i], barycentric_error(t, b0, b.x, b.y))
             }
             Emitter::Sphere(s) => {
                 let n = warp::uniform_sphere(u);
                 let y = s.center + n * s.radius;
-                (y, if s.flip { -n } else { n })
+                let err = (s.center.abs() + (n * s.radius).abs()) * gamma(5);
+                (y, if s.flip { -n } else { n }, err)
             }
-            Emitter::Disk(d) => (d.point(warp::concentric_disk(u)), d.n),
+            Emitter::Disk(d) => {
+                let l = warp::concentric_disk(u);
+                let local = Vec3::new(l.x, l.y, 0.0);
+                (d.point(l), d.n, affine_error(&d.to_world, local))
+            }
         }
     }
 }
@@ -300,13 +307,13 @@ fn sample_sphere_cone(s: &Sphere, p: Vec3, u: Vec2, le: Vec3) -> Option<LightSam
     // grazes past it numerically, use the tangent point.
     let ray = Ray::new(p, wi);
     let t = s.intersect(&ray).unwrap_or_else(|| (s.center - p).dot(wi));
-    let y = s.center + (ray.at(t) - s.center).normalize() * s.radius;
-    let ny = (y - s.center).normalize();
+    let (y, ny) = s.surface(ray.at(t));
+    let y_err = (s.center.abs() + (y - s.center).abs()) * gamma(5);
     Some(LightSample {
         wi,
         li: le,
         pdf: warp::uniform_cone_pdf(one_minus_cos),
         delta: false,
-        target: Some(offset_ray_origin(y, ny)),
+        target: Some(spawn_origin(y, y_err, ny, -wi)),
     })
 }

@@ -3,7 +3,7 @@
 
 use super::accel::{Accel, Hit, Prim};
 use super::camera::Camera;
-use super::geometry::Ray;
+use super::geometry::{affine_error, barycentric_error, gamma, Ray};
 use super::light::Lights;
 use super::material::Material;
 use glam::Vec3;
@@ -46,6 +46,8 @@ pub struct Scene {
 #[derive(Clone, Copy, Debug)]
 pub struct Interaction {
     pub p: Vec3,
+    /// Bound on the absolute error of `p`, per component.
+    pub p_err: Vec3,
     /// Unit geometric normal on the front side (the side that emits and, for
     /// one-sided materials, reflects).
     pub ng: Vec3,
@@ -91,6 +93,7 @@ impl Scene {
                 };
                 Interaction {
                     p: pos,
+                    p_err: barycentric_error(p, b0, hit.b1, hit.b2),
                     ng,
                     ns,
                     shape: info.shape,
@@ -103,6 +106,7 @@ impl Scene {
                 let n = if s.flip { -n } else { n };
                 Interaction {
                     p: pos,
+                    p_err: (s.center.abs() + (pos - s.center).abs()) * gamma(5),
                     ng: n,
                     ns: n,
                     shape: self.sphere_shape[*i as usize],
@@ -111,9 +115,10 @@ impl Scene {
             }
             Prim::Disk(i) => {
                 let d = &self.accel.disks[*i as usize];
-                let pos = d.project(ray.at(hit.t));
+                let (pos, local) = d.project(ray.at(hit.t));
                 Interaction {
                     p: pos,
+                    p_err: affine_error(&d.to_world, local),
                     ng: d.n,
                     ns: d.n,
                     shape: self.disk_shape[*i as usize],

@@ -77,16 +77,40 @@ impl TriRay {
             return None;
         }
         let (az, bz, cz) = (self.s.z * a[kz], self.s.z * b[kz], self.s.z * c[kz]);
-        let t_scaled = u * az + v * bz + w * cz;
-        let sign = det.signum();
-        let ts = t_scaled * sign;
-        let dets = det * sign;
-        if ts <= 0.0 || ts >= t_max * dets {
+        let t = (u * az + v * bz + w * cz) / det;
+        let dt = delta_t(
+            ax.abs().max(bx.abs()).max(cx.abs()),
+            ay.abs().max(by.abs()).max(cy.abs()),
+            az.abs().max(bz.abs()).max(cz.abs()),
+            u.abs().max(v.abs()).max(w.abs()),
+            det.abs(),
+        );
+        if !(t > dt && t < t_max) {
             return None;
         }
-        let inv = 1.0 / det;
-        Some((t_scaled * inv, v * inv, w * inv))
+        Some((t, v / det, w / det))
     }
+}
+
+/// pbrt-v4's conservative bound on the error of a watertight triangle
+/// test's t, from the largest sheared coordinates and edge functions: a hit
+/// closer than it may be the surface the ray left (Pharr et al. 6.8.7).
+#[inline(always)]
+pub fn delta_t<T>(max_x: T, max_y: T, max_z: T, max_e: T, det_abs: T) -> T
+where
+    T: Copy
+        + std::ops::Add<Output = T>
+        + std::ops::Mul<Output = T>
+        + std::ops::Div<Output = T>
+        + From<f32>,
+{
+    use super::geometry::gamma;
+    let g = |n: i32| T::from(gamma(n));
+    let delta_z = g(3) * max_z;
+    let delta_x = g(5) * (max_x + max_z);
+    let delta_y = g(5) * (max_y + max_z);
+    let delta_e = T::from(2.0) * (g(2) * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    T::from(3.0) * (g(3) * max_e * max_z + delta_e * max_z + delta_z * max_e) / det_abs
 }
 
 /// A sphere; `flip` makes its inside the front.
@@ -166,7 +190,11 @@ impl Disk {
 
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<f32> {
-        let o = self.to_local.transform_point3(ray.o);
+        // Relative to the centre first: far from the origin, M⁻¹·o would
+        // cancel two large numbers; o − c is exact for a nearby ray.
+        let o = self
+            .to_local
+            .transform_vector3(ray.o - Vec3::from(self.to_world.translation));
         let d = self.to_local.transform_vector3(ray.d);
         if d.z == 0.0 {
             return None;
@@ -186,11 +214,15 @@ impl Disk {
         self.to_world.transform_point3(Vec3::new(uv.x, uv.y, 0.0))
     }
 
-    /// The hit point recomputed on the disk's plane, from the local point.
+    /// The hit point recomputed on the disk's plane, and its local point
+    /// (z = 0).
     #[inline]
-    pub fn project(&self, p: Vec3) -> Vec3 {
-        let l = self.to_local.transform_point3(p);
-        self.point(Vec2::new(l.x, l.y))
+    pub fn project(&self, p: Vec3) -> (Vec3, Vec3) {
+        let l = self
+            .to_local
+            .transform_vector3(p - Vec3::from(self.to_world.translation));
+        let local = Vec3::new(l.x, l.y, 0.0);
+        (self.to_world.transform_point3(local), local)
     }
 }
 
