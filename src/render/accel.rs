@@ -104,6 +104,22 @@ impl TriChunk {
         let on_edge = u.simd_eq(zero) | v.simd_eq(zero) | w.simd_eq(zero);
         let neg = u.simd_lt(zero) | v.simd_lt(zero) | w.simd_lt(zero);
         let pos = u.simd_gt(zero) | v.simd_gt(zero) | w.simd_gt(zero);
+        let outside = neg & pos;
+        let edge_bits = on_edge.to_bitmask() & !outside.to_bitmask();
+        // All three edge functions nonzero and of one sign (so det ≠ 0).
+        let inside = !outside & !on_edge;
+        let mut out = LaneHits {
+            hits: 0,
+            on_edge: edge_bits,
+            t: [0.0; 8],
+            b1: [0.0; 8],
+            b2: [0.0; 8],
+        };
+        // Most chunks hold no triangle the ray passes through: stop before
+        // the division and the error bound.
+        if inside.to_bitmask() == 0 {
+            return out;
+        }
         let det = u + v + w;
         let t = (u * az + v * bz + w * cz) / det;
         let dt = crate::render::shape::delta_t(
@@ -113,21 +129,14 @@ impl TriChunk {
             u.abs().max(v.abs()).max(w.abs()),
             det.abs(),
         );
-        let inside = !(neg & pos) & !on_edge & !det.simd_eq(zero);
         let ok = inside & t.simd_gt(dt) & t.simd_lt(f32x8::splat(t_max));
-        let hits = ok.to_bitmask();
-        let (b1, b2) = if hits != 0 {
-            ((v / det).to_array(), (w / det).to_array())
-        } else {
-            ([0.0; 8], [0.0; 8])
-        };
-        LaneHits {
-            hits,
-            on_edge: on_edge.to_bitmask() & !(neg & pos).to_bitmask(),
-            t: t.to_array(),
-            b1,
-            b2,
+        out.hits = ok.to_bitmask();
+        if out.hits != 0 {
+            out.t = t.to_array();
+            out.b1 = (v / det).to_array();
+            out.b2 = (w / det).to_array();
         }
+        out
     }
 }
 

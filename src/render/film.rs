@@ -110,27 +110,35 @@ impl Film {
         self.spp = n;
     }
 
-    /// Mean and variance of the mean, per pixel and channel.
+    /// Mean and variance of the mean, per pixel and channel (in parallel:
+    /// live frames take one per pass).
     pub fn snapshot(&self) -> Snapshot {
+        use rayon::prelude::*;
         let mut mean = Image::new(self.width, self.height);
         let mut variance = Image::new(self.width, self.height);
-        for (i, a) in self.pixels.iter().enumerate() {
-            let spp = self.pixel_spp(i);
-            let n = spp as f64;
-            if spp > 0 {
-                for k in 0..3 {
-                    let m = a.sum[k] / n;
-                    // Saturate: a variance past f32's range (samples near
-                    // f32::MAX) stays a huge finite number, not ∞.
-                    mean.data[i][k] = (m as f32).clamp(-f32::MAX, f32::MAX);
-                    if spp > 1 {
-                        // Unbiased sample variance, divided by n for the mean.
-                        let s2 = ((a.sum2[k] - n * m * m) / (n - 1.0)).max(0.0);
-                        variance.data[i][k] = ((s2 / n) as f32).min(f32::MAX);
+        mean.data
+            .par_chunks_mut(CHUNK)
+            .zip(variance.data.par_chunks_mut(CHUNK))
+            .zip(self.pixels.par_chunks(CHUNK).zip(self.chunk_spp.par_iter()))
+            .for_each(|((m, v), (px, &spp))| {
+                if spp == 0 {
+                    return;
+                }
+                let n = spp as f64;
+                for ((m, v), a) in m.iter_mut().zip(v.iter_mut()).zip(px) {
+                    for k in 0..3 {
+                        let mk = a.sum[k] / n;
+                        // Saturate: values past f32's range (samples near
+                        // f32::MAX) stay huge finite numbers, not ∞.
+                        m[k] = (mk as f32).clamp(-f32::MAX, f32::MAX);
+                        if spp > 1 {
+                            // Unbiased sample variance, divided by n for the mean.
+                            let s2 = ((a.sum2[k] - n * mk * mk) / (n - 1.0)).max(0.0);
+                            v[k] = ((s2 / n) as f32).min(f32::MAX);
+                        }
                     }
                 }
-            }
-        }
+            });
         Snapshot {
             spp: self.spp,
             mean,

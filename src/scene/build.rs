@@ -116,6 +116,20 @@ fn emitter_from_triangles(tris: Vec<[Vec3; 3]>) -> Option<Emitter> {
     })
 }
 
+/// The number of triangles the scene will be built from (before degenerate
+/// ones are dropped): what the triangle limit is checked against.
+pub fn triangle_count(desc: &SceneDesc) -> usize {
+    desc.shapes
+        .iter()
+        .map(|s| match s {
+            ShapeDesc::Quad(_) => 2,
+            ShapeDesc::Cube(_) => 12,
+            ShapeDesc::Mesh(m) => m.indices.len(),
+            ShapeDesc::Sphere(_) | ShapeDesc::Disk(_) | ShapeDesc::Gltf(_) => 0,
+        })
+        .sum()
+}
+
 /// Builds the render scene. `limits` bounds its size.
 pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError> {
     desc.validate()?;
@@ -144,16 +158,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
     };
 
     // Count triangles before allocating any.
-    let total: usize = desc
-        .shapes
-        .iter()
-        .map(|s| match s {
-            ShapeDesc::Quad(_) => 2,
-            ShapeDesc::Cube(_) => 12,
-            ShapeDesc::Mesh(m) => m.indices.len(),
-            _ => 0,
-        })
-        .sum();
+    let total = triangle_count(desc);
     if total > limits.max_triangles {
         return Err(SceneError::too_large(
             "/shapes",

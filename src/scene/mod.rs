@@ -21,7 +21,7 @@ mod bundled;
 mod desc;
 mod transform;
 
-pub use build::{build, BuildLimits};
+pub use build::{build, triangle_count, BuildLimits};
 pub use bundled::{bundled, BUNDLED};
 pub use desc::*;
 

@@ -5,7 +5,7 @@
 use super::error::ApiError;
 use super::Limits;
 use crate::render::Settings;
-use crate::scene::{self, SceneDesc, SceneError, SceneErrorKind, ShapeDesc};
+use crate::scene::{self, SceneDesc, SceneError, SceneErrorKind};
 use serde::Deserialize;
 use serde_json::Value;
 
@@ -182,18 +182,9 @@ fn check_limits(
             );
         }
     }
-    // The same count the scene builder makes, done here so the client hears
-    // of it at once rather than as a failed job.
-    let triangles: usize = desc
-        .shapes
-        .iter()
-        .map(|s| match s {
-            ShapeDesc::Quad(_) => 2,
-            ShapeDesc::Cube(_) => 12,
-            ShapeDesc::Mesh(m) => m.indices.len(),
-            _ => 0,
-        })
-        .sum();
+    // The count the scene builder checks, done here so the client hears of
+    // it at once rather than as a failed job.
+    let triangles = crate::scene::triangle_count(desc);
     if triangles > limits.max_triangles {
         return over(
             "/scene/shapes",
