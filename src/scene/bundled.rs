@@ -5,6 +5,7 @@
 pub const BUNDLED: &[(&str, &str)] = &[
     ("cornell-box", include_str!("../../scenes/cornell-box.json")),
     ("furnace", include_str!("../../scenes/furnace.json")),
+    ("spheres", include_str!("../../scenes/spheres.json")),
 ];
 
 /// The JSON text of a bundled scene.
