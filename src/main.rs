@@ -19,6 +19,9 @@ enum Command {
     Serve(radiant::server::ServeArgs),
     /// Render one image.
     Render(radiant::cli::RenderArgs),
+    /// Compare strategies × samplers on one scene by efficiency against a
+    /// reference: table, CSV, Markdown and an error-against-time plot.
+    Compare(radiant::report::comparison::CompareArgs),
 }
 
 fn main() {
@@ -26,6 +29,7 @@ fn main() {
     let result = match cli.command {
         Command::Serve(args) => radiant::server::run(args),
         Command::Render(args) => radiant::cli::render_command(args),
+        Command::Compare(args) => radiant::report::comparison::compare_command(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,10 +1,18 @@
-//! Error metrics of an image against a reference.
+//! Error metrics of an image against a reference, convergence series
+//! (error after every pass against time), their SVG plot, and
+//! `radiant compare`.
+
+pub mod comparison;
+pub mod series;
+pub mod svg;
+
+pub use series::{EfficiencyBasis, Series, SeriesObserver, SeriesPoint};
 
 use crate::render::Image;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Errors of an image against a reference of the same size.
-#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct TrueError {
     pub rmse: f64,
     /// Mean of (x − ref)² / (ref² + 0.01).
