@@ -107,6 +107,10 @@ pub struct Report {
     pub series: Vec<Series>,
     /// Median seconds one series point (snapshot + errors) took.
     pub snapshot_median_s: f64,
+    /// 1-minute load average before and after the runs (Linux): other work
+    /// on the machine skews samples/s, and so efficiency.
+    pub load_before: Option<f64>,
+    pub load_after: Option<f64>,
     pub files: Vec<PathBuf>,
 }
 
@@ -210,8 +214,11 @@ fn reference(
     let dir = args.cache_dir.clone().unwrap_or_else(default_cache_dir);
     let path = dir.join(format!("reference-{:016x}.exr", fnv1a(&bytes)));
     let what = format!(
-        "MIS + Sobol, {} spp, max_depth {}, rr_depth {:?}, seed {}",
-        args.reference_spp, settings.max_depth, settings.rr_depth, settings.seed
+        "MIS + Sobol, {} spp, max_depth {}, rr_depth {}, seed {}",
+        args.reference_spp,
+        settings.max_depth,
+        rr(settings.rr_depth),
+        settings.seed
     );
     if path.exists() {
         let img = crate::image::read_exr(&path)?;
@@ -337,6 +344,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
         (None, None) => unreachable!(),
     };
     let combos = strategies.len() * samplers.len();
+    let load_before = load1();
     let pb = bar(
         combos as u64,
         "{bar:30} {pos}/{len}  {elapsed_precise} (eta {eta})  {msg}",
@@ -360,20 +368,22 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
             let mut note = None;
             if let (Some(t), None) = (time, args.spp) {
                 if sampler.needs_sample_count() {
-                    let r = match rate {
-                        Some(r) => r,
-                        None => pilot(&scene, &settings, &pool, (0.25 * t).min(1.0)),
-                    };
+                    // A pilot of this very sampler (its cost per sample
+                    // can differ a lot from the others'), about t/8 long
+                    // by the rate measured so far.
+                    let guess = rate.unwrap_or_else(|| pilot(&scene, &settings, &pool, 0.1 * t));
+                    let pilot_spp = ((guess * t / 8.0 / pixels).floor() as u32).max(1);
+                    let r = pilot_spp_rate(&scene, &settings, &pool, pilot_spp);
                     let n = ((r * t / pixels).floor() as u32).max(1);
                     settings.spp = Some(n);
                     // A safety net only: the spp should take about t.
                     settings.time_limit_s = Some(4.0 * t);
                     note = Some(format!(
-                        "{} needs its sample count in advance: {} spp from the {:.2} M samples/s measured for {}",
+                        "{} needs its sample count in advance: {} spp from the {:.2} M samples/s of a {}-spp pilot",
                         sampler.name(),
                         sampler.actual_spp(n),
                         r / 1e6,
-                        strategy.name()
+                        pilot_spp
                     ));
                 }
             }
@@ -443,6 +453,8 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
         rows,
         series: all_series,
         snapshot_median_s,
+        load_before,
+        load_after: load1(),
         files: Vec::new(),
     };
     std::fs::create_dir_all(&args.out)
@@ -474,6 +486,32 @@ fn pilot(scene: &Scene, settings: &Settings, pool: &rayon::ThreadPool, seconds: 
     let out = pool
         .install(|| render::render(scene, &s, &PassOptions::default(), &mut render::NoObserver));
     out.progress.samples_per_s
+}
+
+/// Samples per second of `settings` at a fixed `spp`.
+fn pilot_spp_rate(scene: &Scene, settings: &Settings, pool: &rayon::ThreadPool, spp: u32) -> f64 {
+    let s = Settings {
+        spp: Some(spp),
+        time_limit_s: None,
+        ..settings.clone()
+    };
+    let out = pool
+        .install(|| render::render(scene, &s, &PassOptions::default(), &mut render::NoObserver));
+    out.progress.samples_per_s
+}
+
+/// The 1-minute load average (Linux), to show how busy the machine was.
+fn load1() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+fn rr(r: Option<u32>) -> String {
+    r.map_or("none".into(), |v| v.to_string())
 }
 
 fn sig(v: f64) -> String {
@@ -556,11 +594,13 @@ pub fn markdown(r: &Report, svg_name: &str) -> String {
         .map_or("the camera's".to_string(), |[w, h]| format!("{w}×{h}"));
     let _ = writeln!(
         s,
-        "- Budget: {}; {} threads.\n- Path settings: max_depth {}, rr_depth {:?}, seed {}, resolution {res}.\n- Reference: {}.\n- Efficiency = 1 / (relMSE · seconds), with the **true** relMSE against the reference (mean over pixels and channels of (x − ref)² / (ref² + 0.01)); seconds are render time without the series' own snapshots (median {:.2} ms per pass).",
+        "- Budget: {}; {} threads; 1-minute load average {} before, {} after (other work on the machine lowers samples/s).\n- Path settings: max_depth {}, rr_depth {}, seed {}, resolution {res}.\n- Reference: {}.\n- Efficiency = 1 / (relMSE · seconds), with the **true** relMSE against the reference (mean over pixels and channels of (x − ref)² / (ref² + 0.01)); seconds are render time without the series' own snapshots (median {:.2} ms per pass).",
         r.budget,
         r.threads,
+        r.load_before.map_or("?".into(), |l| format!("{l:.2}")),
+        r.load_after.map_or("?".into(), |l| format!("{l:.2}")),
         st.max_depth,
-        st.rr_depth,
+        rr(st.rr_depth),
         st.seed,
         r.reference,
         r.snapshot_median_s * 1e3
