@@ -179,6 +179,10 @@ fn rays_bench(c: &mut Criterion, name: &str, scene: &Scene, rays: &[Ray]) {
         scene.accel.is_flat()
     );
     let mut g = c.benchmark_group(format!("rays/{name}"));
+    // 100 samples of the slow (1M-triangle) case would take a minute alone.
+    if !scene.accel.is_flat() {
+        g.sample_size(20);
+    }
     g.throughput(Throughput::Elements(rays.len() as u64));
     g.bench_function("closest/1t", |b| {
         b.iter(|| {
