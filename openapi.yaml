@@ -387,7 +387,7 @@ components:
     Progress:
       type: object
       additionalProperties: false
-      required: [spp, spp_target, fraction, elapsed_s, eta_s, samples_per_s, passes, paths, rays]
+      required: [spp, spp_target, fraction, elapsed_s, eta_s, samples_per_s, passes, paths, rays, nan_samples]
       properties:
         spp: {type: integer, minimum: 0}
         spp_target: {type: [integer, 'null']}
@@ -398,6 +398,10 @@ components:
         passes: {type: integer, minimum: 0}
         paths: {type: integer, minimum: 0}
         rays: {type: integer, minimum: 0}
+        nan_samples:
+          type: integer
+          minimum: 0
+          description: Samples whose radiance was NaN or infinite, dropped from the image and counted here.
     ErrorEstimate:
       type: [object, 'null']
       description: The image's error estimated from its own per-pixel variance (null below 2 spp).

@@ -61,6 +61,10 @@ pub struct ProgressView {
     pub passes: u32,
     pub paths: u64,
     pub rays: u64,
+    /// Samples whose radiance was NaN or infinite: dropped from the image
+    /// (counted as zero) and reported here.
+    #[serde(default)]
+    pub nan_samples: u64,
 }
 
 impl ProgressView {
@@ -96,6 +100,7 @@ impl ProgressView {
             passes: p.passes,
             paths: p.paths,
             rays: p.rays,
+            nan_samples: p.nan_samples,
         }
     }
 }
