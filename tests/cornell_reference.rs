@@ -1,4 +1,5 @@
-//! The Cornell box converges to Mitsuba 3's reference (tests/data/cbox-ref.exr:
+//! The Cornell box converges to Mitsuba 3's reference
+//! (scenes/references/cornell-box.exr:
 //! Mitsuba's path tracer, 16 896 spp, the same box filter, 7 bounces,
 //! roulette from bounce 4).
 //!
@@ -14,10 +15,11 @@ mod common;
 use radiant::render::{self, NoObserver, PassOptions, SamplerKind, Settings, Strategy};
 
 fn reference() -> (radiant::render::Image, u32) {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    let img = radiant::image::read_exr(&dir.join("cbox-ref.exr")).unwrap();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/references");
+    let img = radiant::image::read_exr(&dir.join("cornell-box.exr")).unwrap();
     let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("cbox-ref.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("cornell-box.json")).unwrap())
+            .unwrap();
     (img, meta["spp"].as_u64().unwrap() as u32)
 }
 

@@ -9,6 +9,37 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("spheres", include_str!("../../scenes/spheres.json")),
 ];
 
+/// A reference image shipped with a bundled scene, for measuring the true
+/// error of renders of it (`radiant compare --reference`, a job's
+/// `reference`). It holds only for the settings it names.
+pub struct BundledReference {
+    /// The scene's name.
+    pub name: &'static str,
+    /// Linear float EXR.
+    pub exr: &'static [u8],
+    /// `[width, height]`.
+    pub resolution: [u32; 2],
+    /// The `max_depth` it was rendered with (in radiant's counting).
+    pub max_depth: u32,
+    /// How it was made.
+    pub about: &'static str,
+}
+
+/// Every bundled reference (`scenes/references/`).
+pub const REFERENCES: &[BundledReference] = &[BundledReference {
+    name: "cornell-box",
+    exr: include_bytes!("../../scenes/references/cornell-box.exr"),
+    resolution: [256, 256],
+    max_depth: 7,
+    about: "Mitsuba 3.9.1 path tracer (llvm_ad_rgb), 16 896 spp, box filter; \
+            7 bounces (max_depth 7) with roulette from bounce 4",
+}];
+
+/// The bundled reference of a scene.
+pub fn bundled_reference(name: &str) -> Option<&'static BundledReference> {
+    REFERENCES.iter().find(|r| r.name == name)
+}
+
 /// The JSON text of a bundled scene.
 pub fn bundled(name: &str) -> Option<&'static str> {
     BUNDLED.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
@@ -22,6 +53,19 @@ mod tests {
             let desc = crate::scene::parse_str(text).unwrap_or_else(|e| panic!("{name}: {e}"));
             crate::scene::build(&desc, &Default::default())
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+
+    #[test]
+    fn every_bundled_reference_decodes_at_its_stated_size() {
+        for r in super::REFERENCES {
+            assert!(
+                super::bundled(r.name).is_some(),
+                "{}: no such scene",
+                r.name
+            );
+            let img = crate::image::decode_exr(r.exr).unwrap();
+            assert_eq!([img.width, img.height], r.resolution, "{}", r.name);
         }
     }
 }

@@ -22,7 +22,7 @@ mod desc;
 mod transform;
 
 pub use build::{build, triangle_count, BuildLimits};
-pub use bundled::{bundled, BUNDLED};
+pub use bundled::{bundled, bundled_reference, BundledReference, BUNDLED, REFERENCES};
 pub use desc::*;
 
 /// Why a scene was rejected, and where.
