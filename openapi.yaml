@@ -18,6 +18,8 @@ servers:
 tags:
   - name: jobs
   - name: streams
+  - name: reports
+    description: Speed against error, per job and across estimators.
   - name: service
 paths:
   /v1/jobs:
@@ -194,6 +196,182 @@ paths:
               schema: {type: string}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}/report:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [reports]
+      operationId: getJobReport
+      summary: The job's convergence series (error against time, after every pass)
+      description: |
+        A point after each pass once render time has grown by 2% (so a long
+        job keeps a few hundred points), and one for the last pass. Each
+        point has the error the render estimates for itself from the
+        per-pixel variance (MSE and relative MSE) and, when the job names a
+        `reference`, the true RMSE, relative MSE and mean absolute error
+        against it. Efficiency is 1 / (relMSE · seconds), by the true relMSE
+        when there is a reference (`efficiency_basis`). Seconds exclude the
+        time the server spent measuring (`overhead_s`). While the job runs
+        the series grows; a queued job has no points yet.
+      responses:
+        '200':
+          description: The report.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/JobReport'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/jobs/{id}/report.svg:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [reports]
+      operationId: getJobReportSvg
+      summary: The report as a log-log plot of RMSE against render time
+      description: |
+        The true RMSE when the job has a reference, else the estimated one;
+        a 1/√t line is drawn for comparison. "no data" before the first pass.
+      responses:
+        '200':
+          description: An SVG image.
+          content:
+            image/svg+xml:
+              schema: {type: string}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/references:
+    get:
+      tags: [reports]
+      operationId: listReferences
+      summary: "The bundled reference images (usable as {\"bundled\": name})"
+      responses:
+        '200':
+          description: The bundled references.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/ReferenceList'}
+    post:
+      tags: [reports]
+      operationId: uploadReference
+      summary: Upload a reference image (a linear RGB OpenEXR)
+      description: |
+        The body is the EXR file itself. The answer's `use_as` is what to put
+        in a job's or a comparison's `reference`.
+      requestBody:
+        required: true
+        content:
+          image/x-exr:
+            schema: {type: string, format: binary}
+          application/octet-stream:
+            schema: {type: string, format: binary}
+      responses:
+        '201':
+          description: Stored.
+          headers:
+            Location:
+              description: The reference's URL.
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/UploadedReference'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/references/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: The uploaded reference's id (a UUID).
+        schema: {type: string, format: uuid}
+    get:
+      tags: [reports]
+      operationId: getReference
+      summary: An uploaded reference image, as it was uploaded
+      responses:
+        '200':
+          description: The EXR.
+          content:
+            image/x-exr:
+              schema: {type: string, format: binary}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/comparisons:
+    post:
+      tags: [reports]
+      operationId: createComparison
+      summary: Compare strategies × samplers on one scene under the same budget
+      description: |
+        `radiant compare` over HTTP. One job is queued per combination, with
+        the request's scene and settings, its strategy and sampler, and the
+        same reference; `settings.spp` and/or `settings.time_limit_s` are
+        each combination's budget. Without a `reference`, a reference job
+        (MIS + Sobol, `reference_spp` samples, its own seed) is queued first
+        and the others wait for it. Strategies that cannot reach the scene's
+        point lights, and samplers that need a sample count when the budget
+        is a time only, are left out and listed in `skipped`. The jobs are
+        ordinary jobs: follow, stream or cancel them at their own URLs.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/ComparisonRequest'}
+            examples:
+              small-light:
+                value:
+                  scene: small-light
+                  settings: {spp: null, time_limit_s: 2, max_depth: 1}
+                  strategies: [cosine, light, mis]
+                  samplers: [independent, sobol]
+      responses:
+        '201':
+          description: The comparison, queued.
+          headers:
+            Location:
+              description: The comparison's URL.
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Comparison'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+        '429': {$ref: '#/components/responses/QueueFull'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/comparisons/{id}:
+    parameters:
+      - $ref: '#/components/parameters/ComparisonId'
+    get:
+      tags: [reports]
+      operationId: getComparison
+      summary: The comparison's jobs and its table, most efficient first
+      responses:
+        '200':
+          description: The comparison.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Comparison'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/comparisons/{id}/report.svg:
+    parameters:
+      - $ref: '#/components/parameters/ComparisonId'
+    get:
+      tags: [reports]
+      operationId: getComparisonSvg
+      summary: RMSE against render time for every combination (log-log)
+      responses:
+        '200':
+          description: An SVG image.
+          content:
+            image/svg+xml:
+              schema: {type: string}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '500': {$ref: '#/components/responses/Internal'}
   /v1/scenes:
     get:
       tags: [service]
@@ -257,6 +435,12 @@ components:
       in: path
       required: true
       description: The job's id (a UUID).
+      schema: {type: string, format: uuid}
+    ComparisonId:
+      name: id
+      in: path
+      required: true
+      description: The comparison's id (a UUID).
       schema: {type: string, format: uuid}
   responses:
     BadRequest:
@@ -384,6 +568,179 @@ components:
               examples: [cornell-box]
         settings: {$ref: '#/components/schemas/Settings'}
         priority: {type: integer, minimum: -1000, maximum: 1000, default: 0}
+        reference: {$ref: '#/components/schemas/Reference'}
+    Reference:
+      description: |
+        What the job's true error is measured against (its report then has
+        the true RMSE, relMSE and MAE). The image must have the render's
+        resolution. A job named as a reference must complete: this job waits
+        in the queue until it has ended, and fails with
+        `reference_unavailable` if it did not complete.
+      oneOf:
+        - type: object
+          additionalProperties: false
+          required: [job]
+          properties:
+            job: {type: string, format: uuid, description: Another job's final image.}
+        - type: object
+          additionalProperties: false
+          required: [bundled]
+          properties:
+            bundled: {type: string, description: A bundled reference (GET /v1/references)., examples: [cornell-box]}
+        - type: object
+          additionalProperties: false
+          required: [upload]
+          properties:
+            upload: {type: string, format: uuid, description: An EXR uploaded with POST /v1/references.}
+    TrueError:
+      type: object
+      additionalProperties: false
+      required: [rmse, rel_mse, mae]
+      properties:
+        rmse: {type: number}
+        rel_mse: {type: number, description: 'Mean of (x − ref)² / (ref² + 0.01).'}
+        mae: {type: number}
+    SeriesPoint:
+      type: object
+      additionalProperties: false
+      required: [seconds, spp, samples_per_s, est_mse, est_rel_mse, efficiency]
+      properties:
+        seconds: {type: number, description: Render time so far, without the measuring overhead.}
+        spp: {type: integer, minimum: 0}
+        samples_per_s: {type: number}
+        est_mse: {type: [number, 'null'], description: MSE estimated from the per-pixel variance of the mean (null below 2 spp).}
+        est_rel_mse: {type: [number, 'null']}
+        true_error: {$ref: '#/components/schemas/TrueError'}
+        efficiency: {type: [number, 'null'], description: '1 / (relMSE · seconds).'}
+    JobReport:
+      type: object
+      additionalProperties: false
+      required: [job, status, reference, strategy, sampler, efficiency_basis, points, overhead_s]
+      properties:
+        job: {type: string, format: uuid}
+        status: {$ref: '#/components/schemas/Status'}
+        reference:
+          oneOf:
+            - {$ref: '#/components/schemas/Reference'}
+            - type: 'null'
+        strategy: {$ref: '#/components/schemas/Strategy'}
+        sampler: {$ref: '#/components/schemas/Sampler'}
+        efficiency_basis: {type: string, enum: [true_rel_mse, estimated_rel_mse]}
+        points: {type: array, items: {$ref: '#/components/schemas/SeriesPoint'}}
+        overhead_s: {type: number, minimum: 0}
+    ReferenceList:
+      type: object
+      additionalProperties: false
+      required: [bundled]
+      properties:
+        bundled:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [name, resolution, max_depth, about]
+            properties:
+              name: {type: string}
+              resolution: {type: array, items: {type: integer}, minItems: 2, maxItems: 2}
+              max_depth: {type: integer, description: The max_depth it holds for.}
+              about: {type: string}
+    UploadedReference:
+      type: object
+      additionalProperties: false
+      required: [id, resolution, use_as, links]
+      properties:
+        id: {type: string, format: uuid}
+        resolution: {type: array, items: {type: integer}, minItems: 2, maxItems: 2}
+        use_as: {$ref: '#/components/schemas/Reference'}
+        links:
+          type: object
+          additionalProperties: false
+          required: [self]
+          properties:
+            self: {type: string}
+    ComparisonRequest:
+      type: object
+      additionalProperties: false
+      required: [scene]
+      properties:
+        scene:
+          oneOf:
+            - $ref: '#/components/schemas/Scene'
+            - type: string
+              description: The name of a bundled scene.
+        settings:
+          $ref: '#/components/schemas/Settings'
+          description: Shared by every combination; spp and/or time_limit_s is the budget.
+        priority: {type: integer, minimum: -1000, maximum: 1000, default: 0}
+        strategies:
+          type: array
+          items: {$ref: '#/components/schemas/Strategy'}
+          description: Default every strategy that can reach the scene's lights.
+        samplers:
+          type: array
+          items: {$ref: '#/components/schemas/Sampler'}
+          description: Default all five.
+        reference: {$ref: '#/components/schemas/Reference'}
+        reference_spp:
+          type: integer
+          minimum: 1
+          default: 4096
+          description: Samples per pixel of the reference job rendered when no reference is named.
+    ComparisonRow:
+      type: object
+      additionalProperties: false
+      required: [strategy, sampler, spp, seconds, samples_per_s, rmse, rel_mse, mae, est_rmse, efficiency, relative]
+      properties:
+        strategy: {$ref: '#/components/schemas/Strategy'}
+        sampler: {$ref: '#/components/schemas/Sampler'}
+        spp: {type: integer}
+        seconds: {type: number}
+        samples_per_s: {type: number}
+        rmse: {type: number}
+        rel_mse: {type: number}
+        mae: {type: number}
+        est_rmse: {type: [number, 'null'], description: Estimated from the per-pixel variance (assumes independent samples).}
+        efficiency: {type: [number, 'null'], description: '1 / (relMSE · seconds).'}
+        relative: {type: [number, 'null'], description: Efficiency divided by the best one.}
+        note: {type: string}
+    Comparison:
+      type: object
+      additionalProperties: false
+      required: [id, created_at, status, scene, settings, reference, reference_job, skipped, jobs, rows, links]
+      properties:
+        id: {type: string, format: uuid}
+        created_at: {type: string, format: date-time}
+        status:
+          $ref: '#/components/schemas/Status'
+          description: queued until a job starts, running until all have ended, then completed if every job completed, else failed or canceled.
+        scene: {type: [string, 'null']}
+        settings: {$ref: '#/components/schemas/Settings'}
+        reference: {$ref: '#/components/schemas/Reference'}
+        reference_job: {type: [string, 'null'], format: uuid}
+        skipped: {type: array, items: {type: string}}
+        jobs:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [strategy, sampler, job, status, spp]
+            properties:
+              strategy: {$ref: '#/components/schemas/Strategy'}
+              sampler: {$ref: '#/components/schemas/Sampler'}
+              job: {type: string, format: uuid}
+              status: {$ref: '#/components/schemas/Status'}
+              spp: {type: integer}
+        rows:
+          type: array
+          items: {$ref: '#/components/schemas/ComparisonRow'}
+          description: The completed combinations, most efficient first.
+        links:
+          type: object
+          additionalProperties: false
+          required: [self, report_svg]
+          properties:
+            self: {type: string}
+            report_svg: {type: string}
     Progress:
       type: object
       additionalProperties: false
@@ -416,7 +773,7 @@ components:
       additionalProperties: false
       required: [id, status, priority, scene, resolution, settings, created_at, started_at,
                  finished_at, progress, error_estimate, warnings, error, frames, attempts,
-                 has_image, links]
+                 has_image, reference, links]
       properties:
         id: {type: string, format: uuid}
         status: {$ref: '#/components/schemas/Status'}
@@ -447,16 +804,22 @@ components:
         frames: {type: integer, minimum: 0}
         attempts: {type: integer, minimum: 0, description: Runs started (more than 1 after a restart).}
         has_image: {type: boolean}
+        reference:
+          oneOf:
+            - {$ref: '#/components/schemas/Reference'}
+            - type: 'null'
         links:
           type: object
           additionalProperties: false
-          required: [self, image_png, image_exr, frames, events]
+          required: [self, image_png, image_exr, frames, events, report, report_svg]
           properties:
             self: {type: string}
             image_png: {type: string}
             image_exr: {type: string}
             frames: {type: string}
             events: {type: string}
+            report: {type: string}
+            report_svg: {type: string}
     JobList:
       type: object
       additionalProperties: false

@@ -1,7 +1,7 @@
 //! `radiant compare`: every requested strategy × sampler on one scene under
 //! the same budget, ranked by efficiency against a reference image.
 
-use super::series::{EfficiencyBasis, Series, SeriesObserver};
+use super::series::{EfficiencyBasis, Series, SeriesObserver, SeriesPoint};
 use crate::cli::{read_scene, RenderArgs};
 use crate::render::{
     self, Film, Image, Observer, PassOptions, Progress, SamplerKind, Scene, Settings, Strategy,
@@ -93,6 +93,43 @@ pub struct Row {
     pub note: Option<String>,
 }
 
+impl Row {
+    /// The row of a finished series whose last point is `last`.
+    pub fn of(series: &Series, last: &SeriesPoint, spp: u32, note: Option<String>) -> Row {
+        let te = last.true_error.unwrap_or_default();
+        Row {
+            strategy: series.strategy,
+            sampler: series.sampler,
+            spp,
+            seconds: last.seconds,
+            samples_per_s: last.samples_per_s,
+            rmse: te.rmse,
+            rel_mse: te.rel_mse,
+            mae: te.mae,
+            est_rmse: last.est_mse.sqrt(),
+            efficiency: last.efficiency,
+            relative: f64::NAN,
+            note,
+        }
+    }
+}
+
+/// Sorts rows by efficiency, best first, and fills in `relative`.
+pub fn rank(rows: &mut [Row]) {
+    let best = rows
+        .iter()
+        .map(|r| r.efficiency)
+        .filter(|e| e.is_finite())
+        .fold(0.0f64, f64::max);
+    for r in rows.iter_mut() {
+        r.relative = r.efficiency / best;
+    }
+    rows.sort_by(|a, b| {
+        let key = |e: f64| if e.is_finite() { e } else { f64::NEG_INFINITY };
+        key(b.efficiency).total_cmp(&key(a.efficiency))
+    });
+}
+
 /// Everything `compare` produced.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
@@ -140,6 +177,44 @@ fn default_cache_dir() -> PathBuf {
 /// reference and look better than it is.
 fn reference_seed(seed: u64) -> u64 {
     seed ^ 0x9e37_79b9_7f4a_7c15
+}
+
+/// The settings of a reference rendered for a comparison whose combinations
+/// use `base`: MIS + Sobol at `spp`, with a seed of its own so its noise is
+/// independent of theirs.
+pub fn reference_settings(base: &Settings, spp: u32) -> Settings {
+    Settings {
+        spp: Some(spp),
+        time_limit_s: None,
+        strategy: Strategy::Mis,
+        sampler: SamplerKind::Sobol,
+        seed: reference_seed(base.seed),
+        ..base.clone()
+    }
+}
+
+/// The strategies of `asked` (all when empty) that can reach every light
+/// of a scene with `point_lights` point lights, and why the others are
+/// left out.
+pub fn applicable(asked: &[Strategy], point_lights: usize) -> (Vec<Strategy>, Vec<String>) {
+    let asked: &[Strategy] = if asked.is_empty() {
+        &Strategy::ALL
+    } else {
+        asked
+    };
+    let mut skipped = Vec::new();
+    let mut strategies = Vec::new();
+    for &s in asked {
+        if point_lights > 0 && !s.samples_lights() {
+            skipped.push(format!(
+                "{}: the scene has {point_lights} point light(s), which only light sampling (light, mis) can reach",
+                s.name()
+            ));
+        } else {
+            strategies.push(s);
+        }
+    }
+    (strategies, skipped)
 }
 
 struct Watch<'a> {
@@ -192,14 +267,7 @@ fn reference(
         let img = crate::image::read_exr(p)?;
         return Ok((img, format!("`{}`", p.display())));
     }
-    let settings = Settings {
-        spp: Some(args.reference_spp),
-        time_limit_s: None,
-        strategy: Strategy::Mis,
-        sampler: SamplerKind::Sobol,
-        seed: reference_seed(base.seed),
-        ..base.clone()
-    };
+    let settings = reference_settings(base, args.reference_spp);
     let key = serde_json::json!({
         "v": 1,
         "spp": settings.spp,
@@ -311,23 +379,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
     }
 
     let points = scene.lights.list.iter().filter(|l| l.is_delta()).count();
-    let asked: Vec<Strategy> = if args.strategies.is_empty() {
-        Strategy::ALL.to_vec()
-    } else {
-        args.strategies.clone()
-    };
-    let mut skipped = Vec::new();
-    let mut strategies = Vec::new();
-    for s in asked {
-        if points > 0 && !s.samples_lights() {
-            skipped.push(format!(
-                "{}: the scene has {points} point light(s), which only light sampling (light, mis) can reach",
-                s.name()
-            ));
-        } else {
-            strategies.push(s);
-        }
-    }
+    let (strategies, skipped) = applicable(&args.strategies, points);
     let mut samplers: Vec<SamplerKind> = if args.samplers.is_empty() {
         SamplerKind::ALL.to_vec()
     } else {
@@ -399,21 +451,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
             if !sampler.needs_sample_count() && rate.is_none() {
                 rate = Some(last.samples_per_s);
             }
-            let te = last.true_error.unwrap_or_default();
-            rows.push(Row {
-                strategy,
-                sampler,
-                spp: out.progress.spp,
-                seconds: last.seconds,
-                samples_per_s: last.samples_per_s,
-                rmse: te.rmse,
-                rel_mse: te.rel_mse,
-                mae: te.mae,
-                est_rmse: last.est_mse.sqrt(),
-                efficiency: last.efficiency,
-                relative: f64::NAN,
-                note,
-            });
+            rows.push(Row::of(&series, &last, out.progress.spp, note));
             all_series.push(series);
             if let Some(b) = &pb {
                 b.inc(1);
@@ -423,18 +461,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
     if let Some(b) = &pb {
         b.finish_and_clear();
     }
-    let best = rows
-        .iter()
-        .map(|r| r.efficiency)
-        .filter(|e| e.is_finite())
-        .fold(0.0f64, f64::max);
-    for r in &mut rows {
-        r.relative = r.efficiency / best;
-    }
-    rows.sort_by(|a, b| {
-        let key = |e: f64| if e.is_finite() { e } else { f64::NEG_INFINITY };
-        key(b.efficiency).total_cmp(&key(a.efficiency))
-    });
+    rank(&mut rows);
     let mut overheads: Vec<f64> = all_series
         .iter()
         .filter(|s| !s.points.is_empty())

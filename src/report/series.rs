@@ -14,8 +14,10 @@
 //! smooth integrands), so compare those by their true error.
 
 use super::{compare, TrueError};
-use crate::render::{ErrorEstimate, Film, Image, Observer, Progress, SamplerKind, Strategy};
-use serde::{Deserialize, Serialize};
+use crate::render::{
+    ErrorEstimate, Film, Image, Observer, Progress, SamplerKind, Snapshot, Strategy,
+};
+use serde::{Deserialize, Deserializer, Serialize};
 use std::time::Instant;
 
 /// The error of the image after one pass.
@@ -27,16 +29,25 @@ pub struct SeriesPoint {
     pub spp: u32,
     /// Camera samples per second over the render so far.
     pub samples_per_s: f64,
-    /// MSE estimated from the per-pixel variance of the mean (NaN below 2 spp).
+    /// MSE estimated from the per-pixel variance of the mean (NaN below 2
+    /// spp; JSON null).
+    #[serde(deserialize_with = "nan_if_null")]
     pub est_mse: f64,
     /// Relative MSE estimated the same way: mean of var / (mean² + 0.01).
+    #[serde(deserialize_with = "nan_if_null")]
     pub est_rel_mse: f64,
     /// Against the reference, when there is one.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub true_error: Option<TrueError>,
     /// 1 / (relMSE · seconds), with the relMSE named by
-    /// [`Series::efficiency_basis`].
+    /// [`Series::efficiency_basis`] (NaN, JSON null, when that is unknown).
+    #[serde(deserialize_with = "nan_if_null")]
     pub efficiency: f64,
+}
+
+/// JSON has no NaN: serde_json writes it as null, and this reads it back.
+fn nan_if_null<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl SeriesPoint {
@@ -124,7 +135,16 @@ pub fn point(
     film: &Film,
     reference: Option<&Image>,
 ) -> SeriesPoint {
-    let snap = film.snapshot();
+    point_of(progress, seconds, &film.snapshot(), reference)
+}
+
+/// The point for a snapshot already taken after `seconds` of rendering.
+pub fn point_of(
+    progress: &Progress,
+    seconds: f64,
+    snap: &Snapshot,
+    reference: Option<&Image>,
+) -> SeriesPoint {
     let est: ErrorEstimate = snap.error();
     let true_error = reference.and_then(|r| compare(&snap.mean, r));
     let rel = true_error.map_or(est.rel_mse, |e| e.rel_mse);

@@ -4,15 +4,17 @@
 //! channels (latest wins), each frame encoded once for every client.
 
 use super::model::{now_ms, rfc3339, ErrorView, JobFailure, JobView, ProgressView, Status};
+use super::reference;
 use super::store::{Claimed, Finish};
 use super::submit::parse_scene;
 use super::{AppState, Inner};
 use crate::render::{self, Film, Image, Observer, PassOptions, Progress, Settings};
+use crate::report::{EfficiencyBasis, Series};
 use crate::scene::BuildLimits;
 use bytes::Bytes;
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
 use uuid::Uuid;
@@ -62,6 +64,8 @@ pub struct Live {
     pub cancel: AtomicBool,
     pub state: watch::Sender<JobView>,
     pub frame: watch::Sender<Option<Arc<Frame>>>,
+    /// The convergence series of the current run.
+    pub series: Mutex<Series>,
 }
 
 impl Live {
@@ -69,11 +73,39 @@ impl Live {
         Arc::new(Live {
             id: view.id,
             cancel: AtomicBool::new(false),
+            series: Mutex::new(empty_series(&view)),
             state: watch::Sender::new(view),
             frame: watch::Sender::new(None),
         })
     }
+
+    /// A copy of the series so far.
+    pub fn series(&self) -> Series {
+        self.series
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
 }
+
+/// The series of a job before its first pass.
+pub fn empty_series(view: &JobView) -> Series {
+    Series {
+        strategy: view.settings.strategy,
+        sampler: view.settings.sampler,
+        efficiency_basis: if view.reference.is_some() {
+            EfficiencyBasis::TrueRelMse
+        } else {
+            EfficiencyBasis::EstimatedRelMse
+        },
+        points: Vec::new(),
+        overhead_s: 0.0,
+    }
+}
+
+/// A new series point once the render time has grown by this factor, so a
+/// long job keeps a few hundred points, evenly spaced on the log-log plot.
+const POINT_SPACING: f64 = 1.02;
 
 /// Gets a frame's EXR without blocking the async thread.
 pub async fn exr_of(frame: Arc<Frame>) -> Result<Bytes, super::error::ApiError> {
@@ -140,7 +172,22 @@ async fn run_job(state: &AppState, job: Claimed) {
         v.progress = ProgressView::queued(&job.settings);
         v.error_estimate = None;
     });
+    {
+        let fresh = empty_series(&live.state.borrow());
+        *live.series.lock().unwrap_or_else(|e| e.into_inner()) = fresh;
+    }
     tracing::info!(%id, "job started");
+    // A reference job's state decides whether its image can be used.
+    let ref_status = match job.reference.as_ref().and_then(|r| r.depends_on()) {
+        Some(ref_id) => match state.store.status(ref_id).await {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!(%id, error = format!("{e:#}"), "cannot read the reference job");
+                None
+            }
+        },
+        None => None,
+    };
 
     let observer = JobObserver {
         inner: state.0.clone(),
@@ -152,6 +199,9 @@ async fn run_job(state: &AppState, job: Claimed) {
         last_paths: 0,
         progress: ProgressView::queued(&job.settings),
         error: None,
+        reference: None,
+        overhead_s: 0.0,
+        last_point_s: 0.0,
     };
     let pool = state.pool.clone();
     let limits = BuildLimits {
@@ -160,13 +210,20 @@ async fn run_job(state: &AppState, job: Claimed) {
     let pass_seconds = state.config.frame_interval.as_secs_f64().clamp(0.02, 0.25);
     let scene_value = job.scene;
     let settings = job.settings;
+    let reference = job.reference;
+    let store = state.store.clone();
     let live2 = live.clone();
     let handle = tokio::task::spawn_blocking(move || {
         let run = AssertUnwindSafe(move || {
             pool.install(|| {
+                let reference = match &reference {
+                    None => Ok(None),
+                    Some(spec) => reference::load(&store, spec, ref_status).map(Some),
+                };
                 execute(
                     &scene_value,
                     &settings,
+                    reference,
                     &limits,
                     pass_seconds,
                     observer,
@@ -224,6 +281,7 @@ async fn run_job(state: &AppState, job: Claimed) {
 fn execute(
     scene: &serde_json::Value,
     settings: &Settings,
+    reference: Result<Option<Image>, String>,
     limits: &BuildLimits,
     pass_seconds: f64,
     mut observer: JobObserver,
@@ -254,6 +312,22 @@ fn execute(
             return fail("invalid_scene", e.to_string());
         }
     };
+    let (w, h) = settings
+        .resolution
+        .map_or((built.camera.width, built.camera.height), |[w, h]| (w, h));
+    match reference {
+        Err(message) => return fail("reference_unavailable", message),
+        Ok(Some(img)) if (img.width, img.height) != (w, h) => {
+            return fail(
+                "reference_unavailable",
+                format!(
+                    "the reference is {}×{} but the render is {w}×{h}",
+                    img.width, img.height
+                ),
+            )
+        }
+        Ok(r) => observer.reference = r.map(Arc::new),
+    }
     let warnings = render::warnings(&built, settings);
     live.state.send_modify(|v| v.warnings = warnings);
     let out = render::render(
@@ -274,6 +348,9 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
     let id = live.id;
     let user_cancel = live.cancel.load(Ordering::Relaxed);
     let now = now_ms();
+    if !matches!(ran, Ran::Done { cancelled: true, .. } if !user_cancel) {
+        save_report(state, live).await;
+    }
     let warnings = live.state.borrow().warnings.clone();
     let outcome = match ran {
         Ran::Failed(failure) => {
@@ -415,6 +492,34 @@ async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
     state.remove_live(id);
 }
 
+/// Keeps the run's series with the job's images, for `GET .../report`.
+async fn save_report(state: &AppState, live: &Live) {
+    let id = live.id;
+    let series = live.series();
+    let dir = state.store.job_dir(id);
+    let r = tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
+        std::fs::create_dir_all(&dir)?;
+        write_atomic(&dir.join("report.json"), &serde_json::to_vec(&series)?)?;
+        Ok(())
+    })
+    .await;
+    match r {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => tracing::error!(%id, error = format!("{e:#}"), "cannot save the report"),
+        Err(e) => tracing::error!(%id, error = %e, "cannot save the report"),
+    }
+}
+
+/// The stored series of a finished job, if it was saved.
+pub async fn stored_series(state: &AppState, id: Uuid) -> anyhow::Result<Option<Series>> {
+    let path = state.store.job_dir(id).join("report.json");
+    match tokio::fs::read(&path).await {
+        Ok(b) => Ok(Some(serde_json::from_slice(&b)?)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e.into()),
+    }
+}
+
 fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, bytes)?;
@@ -432,12 +537,32 @@ pub struct JobObserver {
     last_paths: u64,
     progress: ProgressView,
     error: Option<ErrorView>,
+    /// What the true error is measured against.
+    reference: Option<Arc<Image>>,
+    /// Seconds this observer spent (snapshots, errors, encoding), taken out
+    /// of the series' render time.
+    overhead_s: f64,
+    /// Render time of the series' last point.
+    last_point_s: f64,
 }
 
 impl Observer for JobObserver {
     fn on_pass(&mut self, p: &Progress, film: &Film) {
+        let t0 = Instant::now();
         let done = p.spp_target.is_some_and(|t| p.spp >= t);
         let due = self.last_frame.is_none_or(|t| t.elapsed() >= self.interval);
+        let seconds = (p.seconds - self.overhead_s).max(1e-9);
+        let record =
+            self.last_point_s == 0.0 || done || seconds >= POINT_SPACING * self.last_point_s;
+        let snap = (record || due && !done).then(|| film.snapshot());
+        if let (true, Some(snap)) = (record, &snap) {
+            let mut point =
+                crate::report::series::point_of(p, seconds, snap, self.reference.as_deref());
+            point.samples_per_s = p.paths as f64 / seconds;
+            self.last_point_s = seconds;
+            let mut series = self.live.series.lock().unwrap_or_else(|e| e.into_inner());
+            series.points.push(point);
+        }
         self.progress = ProgressView::from_render(p, &self.settings);
         let m = &self.inner.metrics;
         m.samples_total
@@ -449,8 +574,7 @@ impl Observer for JobObserver {
         // The last pass's frame is published by the job's end, with the
         // final image.
         let mut frame = None;
-        if due && !done {
-            let snap = film.snapshot();
+        if let (true, false, Some(snap)) = (due, done, snap) {
             self.error = ErrorView::from_estimate(snap.error());
             match Frame::new(self.seq + 1, film.spp, snap.mean) {
                 Ok(f) => {
@@ -472,6 +596,13 @@ impl Observer for JobObserver {
             v.frames = seq;
             v.has_image = seq > 0;
         });
+        let spent = t0.elapsed().as_secs_f64();
+        self.overhead_s += spent;
+        self.live
+            .series
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .overhead_s += spent;
     }
 
     fn cancelled(&self) -> bool {

@@ -10,10 +10,12 @@
 //! Rendering, scene parsing and image encoding never run on the async
 //! threads: they run on blocking threads inside one shared rayon pool.
 
+mod comparisons;
 mod error;
 mod jobs;
 mod metrics;
 mod model;
+mod reference;
 mod routes;
 mod store;
 mod streams;

@@ -1,5 +1,6 @@
 //! What the API sends and stores: job states, the job view, progress.
 
+use super::reference::ReferenceSpec;
 use crate::render::{ErrorEstimate, Progress, Settings};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
@@ -138,6 +139,8 @@ pub struct Links {
     pub image_exr: String,
     pub frames: String,
     pub events: String,
+    pub report: String,
+    pub report_svg: String,
 }
 
 impl Links {
@@ -148,6 +151,8 @@ impl Links {
             image_exr: format!("{base}/image.exr"),
             frames: format!("{base}/frames"),
             events: format!("{base}/events"),
+            report: format!("{base}/report"),
+            report_svg: format!("{base}/report.svg"),
             this: base,
         }
     }
@@ -178,6 +183,8 @@ pub struct JobView {
     pub attempts: u32,
     /// Whether an image can be fetched now.
     pub has_image: bool,
+    /// What the true error is measured against, if anything.
+    pub reference: Option<ReferenceSpec>,
     pub links: Links,
 }
 

@@ -4,14 +4,16 @@
 use super::error::ApiError;
 use super::jobs::{exr_of, Live};
 use super::model::{now_ms, JobView, ProgressView, Status};
+use super::reference::{self, ReferenceSpec};
 use super::store::NewJob;
-use super::{streams, submit, AppState};
+use super::{comparisons, streams, submit, AppState};
+use crate::report::Series;
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{DefaultBodyLimit, Path, Query, State};
 use axum::http::{header, HeaderMap, HeaderValue, Method, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::Deserialize;
 use std::sync::atomic::Ordering;
@@ -30,6 +32,14 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/jobs/{id}/image.exr"),
     ("GET", "/v1/jobs/{id}/frames"),
     ("GET", "/v1/jobs/{id}/events"),
+    ("GET", "/v1/jobs/{id}/report"),
+    ("GET", "/v1/jobs/{id}/report.svg"),
+    ("GET", "/v1/references"),
+    ("POST", "/v1/references"),
+    ("GET", "/v1/references/{id}"),
+    ("POST", "/v1/comparisons"),
+    ("GET", "/v1/comparisons/{id}"),
+    ("GET", "/v1/comparisons/{id}/report.svg"),
     ("GET", "/v1/scenes"),
     ("GET", "/healthz"),
     ("GET", "/metrics"),
@@ -48,6 +58,16 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/jobs/{id}/image.exr", get(image_exr))
         .route("/v1/jobs/{id}/frames", get(streams::frames))
         .route("/v1/jobs/{id}/events", get(streams::events))
+        .route("/v1/jobs/{id}/report", get(job_report))
+        .route("/v1/jobs/{id}/report.svg", get(job_report_svg))
+        .route(
+            "/v1/references",
+            get(list_references).post(upload_reference),
+        )
+        .route("/v1/references/{id}", get(get_reference))
+        .route("/v1/comparisons", post(comparisons::create))
+        .route("/v1/comparisons/{id}", get(comparisons::get))
+        .route("/v1/comparisons/{id}/report.svg", get(comparisons::svg))
         .route("/v1/scenes", get(scenes))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
@@ -107,21 +127,33 @@ async fn create(
             message: "the server is shutting down".into(),
         });
     }
-    let body = body.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::PayloadTooLarge {
-                message: format!(
-                    "the body is over this server's limit of {} bytes",
-                    state.config.limits.max_body_bytes
-                ),
-            }
-        } else {
-            ApiError::BadRequest {
-                code: "invalid_body",
-                message: e.body_text(),
-            }
-        }
-    })?;
+    let body = body.map_err(|e| body_error(state, e))?;
+    require_json(headers)?;
+    let limits = state.config.limits.clone();
+    let valid = tokio::task::spawn_blocking(move || submit::validate(&body, &limits)).await??;
+    if let Some(r) = &valid.reference {
+        reference::check(state, r, valid.resolution).await?;
+    }
+    check_queue_room(state, 1).await?;
+    let view = enqueue(
+        state,
+        NewJob {
+            id: Uuid::new_v4(),
+            priority: valid.priority,
+            scene: valid.scene,
+            scene_name: valid.scene_name,
+            settings: valid.settings,
+            resolution: valid.resolution,
+            created_at: now_ms(),
+            reference: valid.reference,
+        },
+    )
+    .await?;
+    Ok(created(&format!("/v1/jobs/{}", view.id), Json(view)))
+}
+
+/// 415 unless the body is declared JSON (or not declared at all).
+pub fn require_json(headers: &HeaderMap) -> Result<(), ApiError> {
     if let Some(ct) = headers.get(header::CONTENT_TYPE) {
         let ct = ct.to_str().unwrap_or("");
         let mime = ct
@@ -136,27 +168,46 @@ async fn create(
             });
         }
     }
-    let limits = state.config.limits.clone();
-    let valid = tokio::task::spawn_blocking(move || submit::validate(&body, &limits)).await??;
-    let queued = state.store.count_queued().await?;
-    if queued as usize >= state.config.limits.max_queue {
-        return Err(ApiError::QueueFull {
-            message: format!(
-                "the queue is full ({queued} jobs waiting, the limit is {}); try again later",
-                state.config.limits.max_queue
-            ),
+    Ok(())
+}
+
+/// 201 with a `Location`.
+pub fn created(location: &str, body: impl IntoResponse) -> Response {
+    let mut resp = (StatusCode::CREATED, body).into_response();
+    if let Ok(loc) = HeaderValue::from_str(location) {
+        resp.headers_mut().insert(header::LOCATION, loc);
+    }
+    resp
+}
+
+/// 429 unless `n` more jobs fit in the queue.
+pub async fn check_queue_room(state: &AppState, n: usize) -> Result<(), ApiError> {
+    if state.is_stopping() {
+        return Err(ApiError::Unavailable {
+            message: "the server is shutting down".into(),
         });
     }
-    let id = Uuid::new_v4();
-    let job = NewJob {
-        id,
-        priority: valid.priority,
-        scene: valid.scene,
-        scene_name: valid.scene_name,
-        settings: valid.settings,
-        resolution: valid.resolution,
-        created_at: now_ms(),
-    };
+    let queued = state.store.count_queued().await? as usize;
+    let max = state.config.limits.max_queue;
+    if queued + n > max {
+        return Err(ApiError::QueueFull {
+            message: if n == 1 {
+                format!(
+                    "the queue is full ({queued} jobs waiting, the limit is {max}); try again later"
+                )
+            } else {
+                format!(
+                    "{n} more jobs do not fit in the queue ({queued} jobs waiting, the limit is {max}); try again later"
+                )
+            },
+        });
+    }
+    Ok(())
+}
+
+/// Stores a checked job, queues it and wakes a worker.
+pub async fn enqueue(state: &AppState, job: NewJob) -> Result<JobView, ApiError> {
+    let id = job.id;
     state.store.insert(&job).await?;
     let view = state
         .store
@@ -167,11 +218,7 @@ async fn create(
     state.wake.notify_one();
     state.metrics.jobs_submitted.fetch_add(1, Ordering::Relaxed);
     tracing::info!(%id, priority = view.priority, "job queued");
-    let mut resp = (StatusCode::CREATED, Json(view)).into_response();
-    if let Ok(loc) = HeaderValue::from_str(&format!("/v1/jobs/{id}")) {
-        resp.headers_mut().insert(header::LOCATION, loc);
-    }
-    Ok(resp)
+    Ok(view)
 }
 
 /// The freshest view of a job: live if it is unfinished, else the store's.
@@ -437,4 +484,161 @@ async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
 
 async fn openapi() -> Response {
     ([(header::CONTENT_TYPE, "application/yaml")], OPENAPI).into_response()
+}
+
+/// A job's convergence report: its series with the job's state.
+#[derive(serde::Serialize)]
+struct JobReport {
+    job: Uuid,
+    status: Status,
+    reference: Option<ReferenceSpec>,
+    #[serde(flatten)]
+    series: Series,
+}
+
+/// The series of a job: live while it runs, from its file after.
+pub async fn series_of(state: &AppState, view: &JobView) -> Result<Series, ApiError> {
+    if let Some(live) = state.live(view.id) {
+        return Ok(live.series());
+    }
+    Ok(super::jobs::stored_series(state, view.id)
+        .await?
+        .unwrap_or_else(|| super::jobs::empty_series(view)))
+}
+
+async fn job_report(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let v = view(&state, job_id(&id)?).await?;
+    let series = series_of(&state, &v).await?;
+    let report = JobReport {
+        job: v.id,
+        status: v.status,
+        reference: v.reference,
+        series,
+    };
+    Ok(Json(
+        serde_json::to_value(report).map_err(anyhow::Error::from)?,
+    ))
+}
+
+/// An SVG response that is never cached (it changes while a job runs).
+pub fn svg_response(svg: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        svg,
+    )
+        .into_response()
+}
+
+async fn job_report_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let v = view(&state, job_id(&id)?).await?;
+    let series = series_of(&state, &v).await?;
+    let title = format!(
+        "{}: {} against render time",
+        v.scene.as_deref().unwrap_or("job"),
+        if v.reference.is_some() {
+            "RMSE"
+        } else {
+            "estimated RMSE"
+        }
+    );
+    Ok(svg_response(crate::report::svg::plot(&[series], &title)))
+}
+
+async fn list_references() -> Json<serde_json::Value> {
+    Json(reference::bundled_list())
+}
+
+async fn upload_reference(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let body = body.map_err(|e| body_error(&state, e))?;
+    if let Some(ct) = headers.get(header::CONTENT_TYPE) {
+        let ct = ct.to_str().unwrap_or("");
+        let mime = ct.split(';').next().unwrap_or("").trim();
+        if !["image/x-exr", "image/aces", "application/octet-stream"].contains(&mime) {
+            return Err(ApiError::UnsupportedMediaType {
+                message: format!(
+                    "a reference must be an OpenEXR file (image/x-exr or application/octet-stream), not {ct:?}"
+                ),
+            });
+        }
+    }
+    let id = Uuid::new_v4();
+    let path = reference::upload_path(&state.store, id);
+    let (w, h) = tokio::task::spawn_blocking(move || -> Result<(u32, u32), ApiError> {
+        let img = crate::image::decode_exr(&body).map_err(|e| {
+            ApiError::unprocessable(
+                "invalid_reference",
+                "",
+                format!("the body is not a readable linear RGB OpenEXR image: {e}"),
+            )
+        })?;
+        if img.data.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(ApiError::unprocessable(
+                "invalid_reference",
+                "",
+                "the image has NaN or infinite pixels",
+            ));
+        }
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, &body).map_err(anyhow::Error::from)?;
+        std::fs::rename(&tmp, &path).map_err(anyhow::Error::from)?;
+        Ok((img.width, img.height))
+    })
+    .await??;
+    tracing::info!(%id, width = w, height = h, "reference uploaded");
+    let loc = format!("/v1/references/{id}");
+    Ok(created(
+        &loc,
+        Json(serde_json::json!({
+            "id": id,
+            "resolution": [w, h],
+            "use_as": {"upload": id},
+            "links": {"self": loc},
+        })),
+    ))
+}
+
+async fn get_reference(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let not_found = || ApiError::NotFound {
+        code: "reference_not_found",
+        message: format!("no uploaded reference with id {id:?}"),
+    };
+    let uuid: Uuid = id.parse().map_err(|_| not_found())?;
+    match tokio::fs::read(reference::upload_path(&state.store, uuid)).await {
+        Ok(b) => Ok(([(header::CONTENT_TYPE, "image/x-exr")], b).into_response()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(not_found()),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The error for a body that could not be read.
+pub fn body_error(state: &AppState, e: BytesRejection) -> ApiError {
+    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        ApiError::PayloadTooLarge {
+            message: format!(
+                "the body is over this server's limit of {} bytes",
+                state.config.limits.max_body_bytes
+            ),
+        }
+    } else {
+        ApiError::BadRequest {
+            code: "invalid_body",
+            message: e.body_text(),
+        }
+    }
 }

@@ -7,6 +7,7 @@
 //! running back in the queue.
 
 use super::model::{rfc3339, ErrorView, JobFailure, JobView, Links, ProgressView, Status};
+use super::reference::ReferenceSpec;
 use crate::render::Settings;
 use anyhow::Context;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -35,10 +36,20 @@ CREATE TABLE IF NOT EXISTS jobs (
     error          TEXT,
     frames         INTEGER NOT NULL DEFAULT 0,
     attempts       INTEGER NOT NULL DEFAULT 0,
-    has_image      INTEGER NOT NULL DEFAULT 0
+    has_image      INTEGER NOT NULL DEFAULT 0,
+    reference      TEXT,
+    depends_on     TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (status, priority DESC, seq);
+CREATE TABLE IF NOT EXISTS comparisons (
+    id         TEXT PRIMARY KEY,
+    created_at INTEGER NOT NULL,
+    body       TEXT NOT NULL
+);
 "#;
+
+/// Columns added after the first release, for stores made before them.
+const ADDED_COLUMNS: &[(&str, &str)] = &[("reference", "TEXT"), ("depends_on", "TEXT")];
 
 #[derive(Clone)]
 pub struct Store {
@@ -56,6 +67,7 @@ pub struct NewJob {
     pub settings: Settings,
     pub resolution: [u32; 2],
     pub created_at: i64,
+    pub reference: Option<ReferenceSpec>,
 }
 
 /// A claimed job: what a worker needs to run it.
@@ -63,6 +75,7 @@ pub struct Claimed {
     pub id: Uuid,
     pub scene: serde_json::Value,
     pub settings: Settings,
+    pub reference: Option<ReferenceSpec>,
 }
 
 /// Where a run ended.
@@ -78,13 +91,16 @@ pub struct Finish<'a> {
 }
 
 const COLUMNS: &str = "id, status, priority, scene_name, settings, width, height, created_at, \
-     started_at, finished_at, progress, error_estimate, warnings, error, frames, attempts, has_image";
+     started_at, finished_at, progress, error_estimate, warnings, error, frames, attempts, has_image, \
+     reference";
 
 impl Store {
     /// Opens (creating if needed) the store in `dir`.
     pub async fn open(dir: &Path) -> anyhow::Result<Store> {
-        std::fs::create_dir_all(dir.join("jobs"))
-            .with_context(|| format!("cannot create {}", dir.display()))?;
+        for sub in ["jobs", "references"] {
+            std::fs::create_dir_all(dir.join(sub))
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
         let options = SqliteConnectOptions::new()
             .filename(dir.join("radiant.db"))
             .create_if_missing(true)
@@ -102,6 +118,18 @@ impl Store {
             .execute(&pool)
             .await
             .context("cannot create the job tables")?;
+        let have: Vec<String> = sqlx::query_scalar("SELECT name FROM pragma_table_info('jobs')")
+            .fetch_all(&pool)
+            .await
+            .context("cannot read the job table's columns")?;
+        for (name, ty) in ADDED_COLUMNS {
+            if !have.iter().any(|h| h == name) {
+                sqlx::raw_sql(&format!("ALTER TABLE jobs ADD COLUMN {name} {ty}"))
+                    .execute(&pool)
+                    .await
+                    .with_context(|| format!("cannot add the column {name} to the job table"))?;
+            }
+        }
         Ok(Store {
             pool,
             dir: dir.to_path_buf(),
@@ -117,6 +145,11 @@ impl Store {
         self.dir.join("jobs").join(id.to_string())
     }
 
+    /// The folder of uploaded references.
+    pub fn references_dir(&self) -> PathBuf {
+        self.dir.join("references")
+    }
+
     /// Jobs left running by a crash go back to the queue, from scratch.
     pub async fn recover(&self) -> sqlx::Result<u64> {
         let r = sqlx::query(
@@ -130,8 +163,8 @@ impl Store {
 
     pub async fn insert(&self, job: &NewJob) -> anyhow::Result<()> {
         sqlx::query(
-            "INSERT INTO jobs (id, status, priority, scene, scene_name, settings, width, height, created_at) \
-             VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO jobs (id, status, priority, scene, scene_name, settings, width, height, \
+             created_at, reference, depends_on) VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(job.id.to_string())
         .bind(job.priority)
@@ -141,19 +174,34 @@ impl Store {
         .bind(job.resolution[0] as i64)
         .bind(job.resolution[1] as i64)
         .bind(job.created_at)
+        .bind(
+            job.reference
+                .as_ref()
+                .map(serde_json::to_string)
+                .transpose()?,
+        )
+        .bind(
+            job.reference
+                .as_ref()
+                .and_then(ReferenceSpec::depends_on)
+                .map(|id| id.to_string()),
+        )
         .execute(&self.pool)
         .await?;
         Ok(())
     }
 
     /// Takes the next queued job (highest priority, then oldest) in one
-    /// statement, so two workers never take the same job.
+    /// statement, so two workers never take the same job. A job whose
+    /// reference is another job waits until that one has ended.
     pub async fn claim_next(&self, now: i64) -> anyhow::Result<Option<Claimed>> {
         let row = sqlx::query(
             "UPDATE jobs SET status = 'running', started_at = ?, attempts = attempts + 1, frames = 0 \
-             WHERE status = 'queued' AND id = (SELECT id FROM jobs WHERE status = 'queued' \
-             ORDER BY priority DESC, seq ASC LIMIT 1) \
-             RETURNING id, scene, settings",
+             WHERE status = 'queued' AND id = (SELECT j.id FROM jobs j WHERE j.status = 'queued' \
+             AND NOT EXISTS (SELECT 1 FROM jobs d WHERE d.id = j.depends_on \
+             AND d.status IN ('queued', 'running')) \
+             ORDER BY j.priority DESC, j.seq ASC LIMIT 1) \
+             RETURNING id, scene, settings, reference",
         )
         .bind(now)
         .fetch_optional(&self.pool)
@@ -162,11 +210,52 @@ impl Store {
         let id: String = row.try_get("id")?;
         let scene: String = row.try_get("scene")?;
         let settings: String = row.try_get("settings")?;
+        let reference: Option<String> = row.try_get("reference")?;
         Ok(Some(Claimed {
             id: id.parse().context("stored job id")?,
             scene: serde_json::from_str(&scene).context("stored scene")?,
             settings: serde_json::from_str(&settings).context("stored settings")?,
+            reference: reference
+                .map(|r| serde_json::from_str(&r))
+                .transpose()
+                .context("stored reference")?,
         }))
+    }
+
+    /// The status of a job, if it exists.
+    pub async fn status(&self, id: Uuid) -> anyhow::Result<Option<Status>> {
+        let s: Option<String> = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await?;
+        s.map(|s| Status::parse(&s).with_context(|| format!("stored status {s:?}")))
+            .transpose()
+    }
+
+    pub async fn insert_comparison(
+        &self,
+        id: Uuid,
+        created_at: i64,
+        body: &serde_json::Value,
+    ) -> anyhow::Result<()> {
+        sqlx::query("INSERT INTO comparisons (id, created_at, body) VALUES (?, ?, ?)")
+            .bind(id.to_string())
+            .bind(created_at)
+            .bind(body.to_string())
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// A comparison's stored body and creation time.
+    pub async fn comparison(&self, id: Uuid) -> anyhow::Result<Option<(serde_json::Value, i64)>> {
+        let row: Option<(String, i64)> =
+            sqlx::query_as("SELECT body, created_at FROM comparisons WHERE id = ?")
+                .bind(id.to_string())
+                .fetch_optional(&self.pool)
+                .await?;
+        row.map(|(b, t)| Ok((serde_json::from_str(&b).context("stored comparison")?, t)))
+            .transpose()
     }
 
     pub async fn get(&self, id: Uuid) -> anyhow::Result<Option<JobView>> {
@@ -332,6 +421,7 @@ fn view_of(r: &sqlx::sqlite::SqliteRow) -> anyhow::Result<JobView> {
     let height: i64 = r.try_get("height")?;
     let frames: i64 = r.try_get("frames")?;
     let attempts: i64 = r.try_get("attempts")?;
+    let reference: Option<String> = r.try_get("reference")?;
     Ok(JobView {
         id,
         status: Status::parse(&status).with_context(|| format!("stored status {status:?}"))?,
@@ -355,6 +445,10 @@ fn view_of(r: &sqlx::sqlite::SqliteRow) -> anyhow::Result<JobView> {
         frames: frames as u64,
         attempts: attempts as u32,
         has_image: r.try_get("has_image")?,
+        reference: reference
+            .map(|e| serde_json::from_str(&e))
+            .transpose()
+            .context("stored reference")?,
         links: Links::of(id),
     })
 }

@@ -3,6 +3,7 @@
 //! bad value. Runs on a blocking thread (an inline scene may be large).
 
 use super::error::ApiError;
+use super::reference::ReferenceSpec;
 use super::Limits;
 use crate::render::Settings;
 use crate::scene::{self, SceneDesc, SceneError, SceneErrorKind};
@@ -17,6 +18,8 @@ struct JobRequest {
     settings: Option<Value>,
     #[serde(default)]
     priority: Option<i32>,
+    #[serde(default)]
+    reference: Option<ReferenceSpec>,
 }
 
 /// A request that passed every check.
@@ -26,6 +29,7 @@ pub struct Valid {
     pub settings: Settings,
     pub priority: i32,
     pub resolution: [u32; 2],
+    pub reference: Option<ReferenceSpec>,
 }
 
 pub const PRIORITY_RANGE: std::ops::RangeInclusive<i32> = -1000..=1000;
@@ -70,16 +74,25 @@ pub fn parse_scene(scene: &Value) -> Result<SceneDesc, ApiError> {
     }
 }
 
-pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
-    let value: Value = serde_json::from_slice(body).map_err(|e| ApiError::BadRequest {
+/// Reads a JSON body.
+pub fn parse_json(body: &[u8]) -> Result<Value, ApiError> {
+    serde_json::from_slice(body).map_err(|e| ApiError::BadRequest {
         code: "malformed_json",
         message: format!("the body is not valid JSON: {e}"),
-    })?;
+    })
+}
+
+pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
+    validate_value(parse_json(body)?, limits)
+}
+
+/// Checks a job request already read as JSON.
+pub fn validate_value(value: Value, limits: &Limits) -> Result<Valid, ApiError> {
     if !value.is_object() {
         return Err(ApiError::unprocessable(
             "invalid_request",
             "",
-            "expected a JSON object with \"scene\" and optionally \"settings\" and \"priority\"",
+            "expected a JSON object with \"scene\" and optionally \"settings\", \"priority\" and \"reference\"",
         ));
     }
     let req: JobRequest = serde_path_to_error::deserialize(&value).map_err(|e| {
@@ -130,6 +143,7 @@ pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
         settings,
         priority,
         resolution,
+        reference: req.reference,
     })
 }
 

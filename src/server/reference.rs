@@ -1,0 +1,162 @@
+//! References: the images a job's true error is measured against. A job
+//! names one of three kinds; the image is loaded when the job starts.
+//!
+//! - `{"bundled": "cornell-box"}`: a reference shipped in the binary
+//!   ([`crate::scene::REFERENCES`]);
+//! - `{"upload": "<id>"}`: a linear EXR uploaded with `POST /v1/references`,
+//!   kept under the data dir's `references/`;
+//! - `{"job": "<id>"}`: another job's final image. The job waits in the
+//!   queue until that one ends, and fails if it did not complete.
+
+use super::error::ApiError;
+use super::model::Status;
+use super::store::Store;
+use super::AppState;
+use crate::render::Image;
+use serde::{Deserialize, Serialize};
+use uuid::Uuid;
+
+/// What a job's `reference` names.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReferenceSpec {
+    /// Another job's final image.
+    Job(Uuid),
+    /// A reference bundled with a scene (`GET /v1/references`).
+    Bundled(String),
+    /// An EXR uploaded with `POST /v1/references`.
+    Upload(Uuid),
+}
+
+impl ReferenceSpec {
+    /// The job this one must wait for, if any.
+    pub fn depends_on(&self) -> Option<Uuid> {
+        match self {
+            ReferenceSpec::Job(id) => Some(*id),
+            _ => None,
+        }
+    }
+}
+
+/// Where an uploaded reference lives.
+pub fn upload_path(store: &Store, id: Uuid) -> std::path::PathBuf {
+    store.references_dir().join(format!("{id}.exr"))
+}
+
+/// Checks at submission that the reference exists and has the render's
+/// size; errors point at `/reference`.
+pub async fn check(
+    state: &AppState,
+    spec: &ReferenceSpec,
+    resolution: [u32; 2],
+) -> Result<(), ApiError> {
+    let bad =
+        |code: &'static str, message: String| ApiError::unprocessable(code, "/reference", message);
+    let size = match spec {
+        ReferenceSpec::Bundled(name) => match crate::scene::bundled_reference(name) {
+            Some(r) => r.resolution,
+            None => {
+                let names: Vec<&str> = crate::scene::REFERENCES.iter().map(|r| r.name).collect();
+                return Err(bad(
+                    "unknown_reference",
+                    format!(
+                        "no bundled reference named {name:?} (bundled: {}); see GET /v1/references",
+                        names.join(", ")
+                    ),
+                ));
+            }
+        },
+        ReferenceSpec::Upload(id) => {
+            let path = upload_path(&state.store, *id);
+            let bytes = match tokio::fs::read(&path).await {
+                Ok(b) => b,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    return Err(bad(
+                        "unknown_reference",
+                        format!(
+                        "no uploaded reference with id {id}; upload one with POST /v1/references"
+                    ),
+                    ))
+                }
+                Err(e) => return Err(e.into()),
+            };
+            let img = tokio::task::spawn_blocking(move || crate::image::decode_exr(&bytes))
+                .await?
+                .map_err(|e| ApiError::Internal(anyhow::anyhow!("stored reference {id}: {e}")))?;
+            [img.width, img.height]
+        }
+        ReferenceSpec::Job(id) => match super::routes::view(state, *id).await {
+            Ok(v) => {
+                if matches!(v.status, Status::Failed | Status::Canceled) {
+                    return Err(bad(
+                        "reference_unavailable",
+                        format!(
+                            "job {id} is {} and will have no final image to compare against",
+                            v.status.as_str()
+                        ),
+                    ));
+                }
+                v.resolution
+            }
+            Err(ApiError::NotFound { .. }) => {
+                return Err(bad("unknown_reference", format!("no job with id {id}")))
+            }
+            Err(e) => return Err(e),
+        },
+    };
+    if size != resolution {
+        return Err(bad(
+            "reference_mismatch",
+            format!(
+                "the reference is {}×{} but the render is {}×{}",
+                size[0], size[1], resolution[0], resolution[1]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Loads the image when the job starts (call from a blocking thread).
+/// `job_status` tells the state of a referenced job; the error says why
+/// there is no image.
+pub fn load(
+    store: &Store,
+    spec: &ReferenceSpec,
+    job_status: Option<Status>,
+) -> Result<Image, String> {
+    match spec {
+        ReferenceSpec::Bundled(name) => {
+            let r = crate::scene::bundled_reference(name)
+                .ok_or_else(|| format!("no bundled reference named {name:?}"))?;
+            crate::image::decode_exr(r.exr).map_err(|e| format!("bundled reference {name}: {e}"))
+        }
+        ReferenceSpec::Upload(id) => crate::image::read_exr(&upload_path(store, *id))
+            .map_err(|e| format!("uploaded reference {id}: {e}")),
+        ReferenceSpec::Job(id) => {
+            if job_status != Some(Status::Completed) {
+                return Err(format!(
+                    "the reference job {id} did not complete (it is {})",
+                    job_status.map_or("gone", Status::as_str)
+                ));
+            }
+            crate::image::read_exr(&store.job_dir(*id).join("image.exr"))
+                .map_err(|e| format!("the image of reference job {id}: {e}"))
+        }
+    }
+}
+
+/// The bundled references, for `GET /v1/references`.
+pub fn bundled_list() -> serde_json::Value {
+    let list: Vec<serde_json::Value> = crate::scene::REFERENCES
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "name": r.name,
+                "resolution": r.resolution,
+                "max_depth": r.max_depth,
+                "about": r.about,
+            })
+        })
+        .collect();
+    serde_json::json!({ "bundled": list })
+}
