@@ -64,8 +64,14 @@ pub async fn get_json(router: &Router, uri: &str) -> (StatusCode, Value) {
     (s, serde_json::from_slice(&b).unwrap_or(Value::Null))
 }
 
+/// Submits a job.
 pub async fn post_json(router: &Router, body: &Value) -> (StatusCode, Value) {
-    let req = Request::post("/v1/jobs")
+    post_json_to(router, "/v1/jobs", body).await
+}
+
+/// POSTs JSON to `uri`.
+pub async fn post_json_to(router: &Router, uri: &str, body: &Value) -> (StatusCode, Value) {
+    let req = Request::post(uri)
         .header("content-type", "application/json")
         .body(Body::from(body.to_string()))
         .unwrap();

@@ -11,15 +11,6 @@ use common::*;
 use serde_json::{json, Value};
 use std::time::Duration;
 
-async fn post_to(router: &axum::Router, uri: &str, body: &Value) -> (StatusCode, Value) {
-    let req = Request::post(uri)
-        .header("content-type", "application/json")
-        .body(Body::from(body.to_string()))
-        .unwrap();
-    let (s, _, b) = call(router, req).await;
-    (s, serde_json::from_slice(&b).unwrap_or(Value::Null))
-}
-
 async fn upload(router: &axum::Router, content_type: &str, bytes: Vec<u8>) -> (StatusCode, Value) {
     let req = Request::post("/v1/references")
         .header("content-type", content_type)
@@ -262,7 +253,7 @@ async fn a_comparison_renders_its_reference_first_and_ranks_by_efficiency() {
     c.concurrency = 2;
     let (state, router) = start(c).await;
     let spec = spec();
-    let (s, cmp) = post_to(
+    let (s, cmp) = post_json_to(
         &router,
         "/v1/comparisons",
         &json!({
@@ -363,14 +354,14 @@ async fn bad_comparisons_get_clear_errors() {
         ),
     ];
     for (body, code, path) in cases {
-        let (s, err) = post_to(&router, "/v1/comparisons", &body).await;
+        let (s, err) = post_json_to(&router, "/v1/comparisons", &body).await;
         assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {err}");
         assert_eq!(err["error"]["code"], code, "{body}: {err}");
         assert_eq!(err["error"]["path"], path, "{body}: {err}");
     }
     // Time-only budgets leave out the samplers that need their count in
     // advance (stratified, Hammersley), and say so.
-    let (s, cmp) = post_to(
+    let (s, cmp) = post_json_to(
         &router,
         "/v1/comparisons",
         &json!({"scene": "small-light", "settings": {"spp": null, "time_limit_s": 1},
