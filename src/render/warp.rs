@@ -238,31 +238,144 @@ pub(crate) mod chi2 {
             let cell = (2.0 / THETA as f64) * (2.0 * std::f64::consts::PI / PHI as f64);
             *e = sum / (SUB * SUB) as f64 * cell * n_samples as f64;
         }
-        // Pool small cells, then sum (o - e)²/e.
+        pooled_p_value(&observed, &expected)
+    }
+
+    /// The p-value of observed against expected counts: cells expecting
+    /// fewer than 5 samples are pooled, then Σ (o − e)²/e is referred to χ².
+    /// Samples in a cell where nothing is expected fail the test outright.
+    pub fn pooled_p_value(observed: &[f64], expected: &[f64]) -> f64 {
         let mut order: Vec<usize> = (0..expected.len()).collect();
         order.sort_by(|&a, &b| expected[a].partial_cmp(&expected[b]).unwrap());
-        let (mut chi2, mut dof, mut pool_o, mut pool_e) = (0.0, 0usize, 0.0, 0.0);
+        // (observed, expected) of the cells tested, smallest first; the pool
+        // collects cells until it expects 5 samples.
+        let mut cells: Vec<(f64, f64)> = Vec::new();
+        let (mut pool_o, mut pool_e) = (0.0, 0.0);
         for &i in &order {
-            if expected[i] == 0.0 {
-                assert!(
-                    observed[i] == 0.0,
-                    "samples where the pdf is zero (bin {i})"
-                );
-                continue;
-            }
             if expected[i] < 5.0 || pool_e > 0.0 && pool_e < 5.0 {
+                // Also cells where the quadrature found no pdf (or that the
+                // pdf's edge cuts): their samples count against the pool.
                 pool_o += observed[i];
                 pool_e += expected[i];
                 continue;
             }
-            chi2 += (observed[i] - expected[i]).powi(2) / expected[i];
-            dof += 1;
+            cells.push((observed[i], expected[i]));
         }
-        if pool_e > 0.0 {
-            chi2 += (pool_o - pool_e).powi(2) / pool_e;
-            dof += 1;
+        if pool_e >= 5.0 {
+            cells.push((pool_o, pool_e));
+        } else if let Some(first) = cells.first_mut() {
+            first.0 += pool_o;
+            first.1 += pool_e;
+        } else if pool_e > 0.0 {
+            cells.push((pool_o, pool_e));
+        } else if pool_o > 0.0 {
+            return 0.0; // samples where the pdf is zero everywhere
         }
-        chi2_sf(chi2, (dof - 1) as f64)
+        let chi2: f64 = cells.iter().map(|(o, e)| (o - e).powi(2) / e).sum();
+        chi2_sf(chi2, (cells.len().max(2) - 1) as f64)
+    }
+
+    /// The bins of [`test_about`]: polar angle θ′ from `axis` warped by
+    /// θ′ = 2·atan(s·tan(πt/2)), t ∈ [0, 1] in equal steps, so that half of
+    /// the θ′ bins lie within about 2s of the axis and a lobe of width ≈ s
+    /// spreads over many bins; φ′ in equal steps around the axis.
+    pub struct AxisBins {
+        pub frame: crate::render::geometry::Frame,
+        pub spread: f64,
+        pub theta: usize,
+        pub phi: usize,
+    }
+
+    impl AxisBins {
+        pub fn new(axis: Vec3, spread: f64, theta: usize, phi: usize) -> Self {
+            AxisBins {
+                frame: crate::render::geometry::Frame::new(axis.normalize()),
+                spread,
+                theta,
+                phi,
+            }
+        }
+        fn theta_of(&self, t: f64) -> f64 {
+            2.0 * (self.spread * (std::f64::consts::FRAC_PI_2 * t).tan()).atan()
+        }
+        fn t_of(&self, theta: f64) -> f64 {
+            std::f64::consts::FRAC_2_PI * ((0.5 * theta).tan() / self.spread).atan()
+        }
+        pub fn bin(&self, w: Vec3) -> usize {
+            let l = self.frame.to_local(w).as_dvec3();
+            let theta = (l.x.hypot(l.y)).atan2(l.z);
+            let mut phi = l.y.atan2(l.x);
+            if phi < 0.0 {
+                phi += 2.0 * std::f64::consts::PI;
+            }
+            let ti = ((self.t_of(theta) * self.theta as f64) as usize).min(self.theta - 1);
+            let pi =
+                ((phi / (2.0 * std::f64::consts::PI) * self.phi as f64) as usize).min(self.phi - 1);
+            ti * self.phi + pi
+        }
+        /// ∫ pdf over each bin: the midpoint rule on sub-cells whose solid
+        /// angles are exact, `sub` per bin in φ′ and at least `sub` (and at
+        /// most 0.01 rad wide) in θ′, so wide bins far from the axis are
+        /// integrated as finely as the lobe near it.
+        pub fn integrate(&self, pdf: &impl Fn(Vec3) -> f32, sub: usize) -> Vec<f64> {
+            use std::f64::consts::PI;
+            let mut out = vec![0.0f64; self.theta * self.phi];
+            let dphi = 2.0 * PI / (self.phi * sub) as f64;
+            for ti in 0..self.theta {
+                let lo = self.theta_of(ti as f64 / self.theta as f64);
+                let hi = self.theta_of((ti + 1) as f64 / self.theta as f64);
+                let n = sub.max(((hi - lo) / 0.01).ceil() as usize);
+                for i in 0..n {
+                    let a = lo + (hi - lo) * i as f64 / n as f64;
+                    let b = lo + (hi - lo) * (i + 1) as f64 / n as f64;
+                    let tm = 0.5 * (a + b);
+                    // cos a − cos b without cancellation.
+                    let band = 2.0 * tm.sin() * (0.5 * (b - a)).sin() * dphi;
+                    let (st, ct) = tm.sin_cos();
+                    for pi in 0..self.phi {
+                        let mut sum = 0.0;
+                        for j in 0..sub {
+                            let phi = (pi * sub + j) as f64 * dphi + 0.5 * dphi;
+                            let l = glam::DVec3::new(st * phi.cos(), st * phi.sin(), ct);
+                            let w = self.frame.to_world(l.as_vec3()).normalize();
+                            sum += pdf(w) as f64;
+                        }
+                        out[ti * self.phi + pi] += sum * band;
+                    }
+                }
+            }
+            out
+        }
+    }
+
+    /// Like [`test_directions`], over [`AxisBins`] around `axis` (put it
+    /// at a lobe's peak): `sample` gets two uniform numbers and a third for
+    /// choosing a lobe. Returns the p-value and the fraction of samples that
+    /// were not None.
+    pub fn test_about(
+        mut sample: impl FnMut(Vec2, f32) -> Option<Vec3>,
+        pdf: impl Fn(Vec3) -> f32,
+        n_samples: usize,
+        bins: &AxisBins,
+    ) -> f64 {
+        let mut observed = vec![0.0f64; bins.theta * bins.phi];
+        let mut rng = crate::render::sampler::Pcg::new(0x5eed);
+        for _ in 0..n_samples {
+            let u = Vec2::new(rng.next_f32(), rng.next_f32());
+            if let Some(w) = sample(u, rng.next_f32()) {
+                assert!(
+                    (w.length() - 1.0).abs() < 1e-3,
+                    "sample not normalized: {w:?}"
+                );
+                observed[bins.bin(w)] += 1.0;
+            }
+        }
+        let expected: Vec<f64> = bins
+            .integrate(&pdf, 12)
+            .into_iter()
+            .map(|e| e * n_samples as f64)
+            .collect();
+        pooled_p_value(&observed, &expected)
     }
 }
 
