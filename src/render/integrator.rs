@@ -12,6 +12,15 @@
 //! Each strategy is a const parameter of the loop, so the choice costs
 //! nothing per sample. Radiance seen directly by the camera is counted by
 //! every strategy.
+//!
+//! Delta (perfectly specular) BSDFs — a smooth mirror, glass — reflect or
+//! refract into single directions that neither light sampling nor a
+//! uniform or cosine hemisphere direction can ever find. At such a vertex
+//! every strategy skips next-event estimation, follows the material's own
+//! sample, and counts the emitter that ray finds in full (no MIS weight),
+//! exactly as for the camera ray. `uniform` and `cosine` sample the
+//! hemisphere on the side the path arrives from, so two-sided reflectors
+//! seen from behind work too.
 
 use super::geometry::{max_comp, spawn_origin, Frame, Ray};
 use super::sampler::{dims, Sampler};
@@ -120,12 +129,15 @@ pub fn li<S: Sampler, const ST: u8>(
     // what MIS needs when the ray finds an emitter.
     let mut pdf_dir = 0.0f32;
     let mut prev_p = ray.o;
+    // The ray comes from the camera or a delta bounce: what it finds is
+    // counted in full, since no other strategy could have found it.
+    let mut specular = true;
     let mut depth = 0u32;
     loop {
         counters.rays += 1;
         let Some(it) = scene.intersect(&ray) else {
             if let Some(env) = lights.environment {
-                let w = if depth == 0 {
+                let w = if specular {
                     1.0
                 } else {
                     hit_weight::<ST>(pdf_dir, || {
@@ -143,7 +155,7 @@ pub fn li<S: Sampler, const ST: u8>(
         let shape = &scene.shapes[it.shape as usize];
         if front {
             if let Some(light) = shape.light {
-                let w = if depth == 0 {
+                let w = if specular {
                     1.0
                 } else {
                     hit_weight::<ST>(pdf_dir, || lights.pdf(light, prev_p, ray.d, it.p, it.ng))
@@ -155,21 +167,26 @@ pub fn li<S: Sampler, const ST: u8>(
             break;
         }
         let Some(mat) = shape.material else { break };
-        let material = &scene.materials[mat as usize];
-        if material.one_sided() && !front {
+        let bsdf = scene.materials[mat as usize].bsdf();
+        if bsdf.one_sided() && !front {
             break; // the back of a one-sided surface is black
         }
         let frame = Frame::new(it.ns);
         let wo_l = frame.to_local(wo);
+        let delta = bsdf.is_delta();
 
-        // Next-event estimation.
-        if ST == LIGHT || ST == MIS {
+        // Next-event estimation (never for a delta BSDF: it cannot reflect
+        // light from a sampled direction).
+        if (ST == LIGHT || ST == MIS) && !delta {
             let u_sel = sampler.get1(dims::light_select(depth));
             let u = sampler.get2(dims::light_point(depth));
             if let Some(ls) = lights.sample(it.p, u_sel, u) {
                 let wi_l = frame.to_local(ls.wi);
-                let f = material.eval(wo_l, wi_l);
-                if f != Vec3::ZERO && ls.wi.dot(it.ng) > 0.0 {
+                let f = bsdf.eval(wo_l, wi_l);
+                // The geometric and the shading normal must agree on the
+                // side of the light, or a shading normal would leak light
+                // through the surface.
+                if f != Vec3::ZERO && (ls.wi.dot(it.ng) > 0.0) == (wi_l.z > 0.0) {
                     let o = spawn_origin(it.p, it.p_err, it.ng, ls.wi);
                     let shadow = match ls.target {
                         Some(y) => Ray {
@@ -182,7 +199,7 @@ pub fn li<S: Sampler, const ST: u8>(
                     counters.shadow_rays += 1;
                     if !scene.occluded(&shadow) {
                         let w = if ST == MIS && !ls.delta {
-                            warp::power_heuristic(ls.pdf, material.pdf(wo_l, wi_l))
+                            warp::power_heuristic(ls.pdf, bsdf.pdf(wo_l, wi_l))
                         } else {
                             1.0
                         };
@@ -192,37 +209,44 @@ pub fn li<S: Sampler, const ST: u8>(
             }
         }
 
-        // Continue the path.
+        // Continue the path. A delta BSDF is followed by its own sample
+        // under every strategy: a hemisphere direction would never find its
+        // lobe.
         let u = sampler.get2(dims::direction(depth));
         let (wi_l, weight, pdf) = match ST {
-            UNIFORM => {
-                let wi = warp::uniform_hemisphere(u);
+            UNIFORM if !delta => {
+                let mut wi = warp::uniform_hemisphere(u);
+                wi.z = wi.z.copysign(wo_l.z);
                 (
                     wi,
-                    material.eval(wo_l, wi) * (1.0 / warp::INV_2PI),
+                    bsdf.eval(wo_l, wi) * (1.0 / warp::INV_2PI),
                     warp::INV_2PI,
                 )
             }
-            COSINE => {
-                let wi = warp::cosine_hemisphere(u);
+            COSINE if !delta => {
+                let mut wi = warp::cosine_hemisphere(u);
                 let pdf = warp::cosine_hemisphere_pdf(wi.z);
                 if pdf <= 0.0 {
                     break;
                 }
-                (wi, material.eval(wo_l, wi) / pdf, pdf)
+                wi.z = wi.z.copysign(wo_l.z);
+                (wi, bsdf.eval(wo_l, wi) / pdf, pdf)
             }
-            _ => match material.sample(wo_l, u, sampler.get1(dims::lobe(depth))) {
+            _ => match bsdf.sample(wo_l, u, sampler.get1(dims::lobe(depth))) {
                 Some(s) => (s.wi, s.weight, s.pdf),
                 None => break,
             },
         };
         let wi = frame.to_world(wi_l).normalize();
-        // A shading normal can send a direction through the geometry: drop it.
-        if weight == Vec3::ZERO || wi.dot(it.ng) <= 0.0 && material.one_sided() {
+        // A shading normal can send a direction to the other side of the
+        // geometry than the BSDF meant (through a reflector, or back out of
+        // glass): drop it.
+        if weight == Vec3::ZERO || (wi.dot(it.ng) > 0.0) != (wi_l.z > 0.0) {
             break;
         }
         beta *= weight;
         pdf_dir = pdf;
+        specular = delta;
         prev_p = it.p;
         if params.rr_depth.is_some_and(|rr| depth >= rr) {
             let q = max_comp(beta).min(0.95);
