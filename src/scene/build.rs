@@ -8,7 +8,7 @@ use super::SceneError;
 use crate::render::accel::{Accel, Prim};
 use crate::render::camera::{Camera, Projection};
 use crate::render::light::{Emitter, Light, Lights};
-use crate::render::material::Material;
+use crate::render::material::{Fresnel, Material, ALPHA_MIN};
 use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
 use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3};
@@ -130,19 +130,59 @@ pub fn triangle_count(desc: &SceneDesc) -> usize {
         .sum()
 }
 
+fn v3a(c: [f64; 3]) -> Vec3 {
+    DVec3::from_array(c).as_vec3()
+}
+
+/// The render material of a validated description.
+fn material(m: &MaterialDesc) -> Material {
+    // α = roughness², kept at least ALPHA_MIN where the lobe is rough.
+    let alpha = |r: f64| ((r * r) as f32).max(ALPHA_MIN);
+    match m {
+        MaterialDesc::Diffuse(DiffuseDesc { albedo }) => Material::Diffuse {
+            albedo: rgb(Some(*albedo)),
+        },
+        MaterialDesc::Conductor(c) => {
+            let fresnel = match (c.specular, c.eta, c.k, c.metal) {
+                (_, Some(eta), Some(k), _) => Fresnel::Complex {
+                    eta: rgb(Some(eta)),
+                    k: rgb(Some(k)),
+                },
+                (_, _, _, Some(metal)) => {
+                    let (eta, k) = metal.eta_k();
+                    Fresnel::Complex {
+                        eta: v3a(eta),
+                        k: v3a(k),
+                    }
+                }
+                (Some(s), ..) => Fresnel::Schlick(rgb(Some(s))),
+                _ => Fresnel::Schlick(Vec3::ONE),
+            };
+            Material::Conductor {
+                fresnel,
+                alpha: if c.roughness == 0.0 {
+                    0.0
+                } else {
+                    alpha(c.roughness)
+                },
+                two_sided: c.two_sided,
+            }
+        }
+        MaterialDesc::Dielectric(d) => Material::Dielectric { eta: d.ior as f32 },
+        MaterialDesc::Principled(p) => Material::Principled {
+            base_color: rgb(Some(p.base_color)),
+            metallic: p.metallic as f32,
+            alpha: alpha(p.roughness),
+            two_sided: p.two_sided,
+        },
+    }
+}
+
 /// Builds the render scene. `limits` bounds its size.
 pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError> {
     desc.validate()?;
     let names: Vec<&String> = desc.materials.keys().collect();
-    let materials: Vec<Material> = desc
-        .materials
-        .values()
-        .map(|m| match m {
-            MaterialDesc::Diffuse(DiffuseDesc { albedo }) => Material::Diffuse {
-                albedo: rgb(Some(*albedo)),
-            },
-        })
-        .collect();
+    let materials: Vec<Material> = desc.materials.values().map(material).collect();
     let mut b = Builder {
         prims: Vec::new(),
         tris: Vec::new(),

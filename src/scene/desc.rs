@@ -70,12 +70,94 @@ impl Color {
 #[serde(tag = "type", rename_all = "lowercase")]
 pub enum MaterialDesc {
     Diffuse(DiffuseDesc),
+    Conductor(ConductorDesc),
+    Dielectric(DielectricDesc),
+    Principled(PrincipledDesc),
 }
+
+/// The material types, as the `type` key names them.
+pub const MATERIAL_TYPES: [&str; 4] = ["diffuse", "conductor", "dielectric", "principled"];
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DiffuseDesc {
     pub albedo: Color,
+}
+
+/// A metal: a mirror (`roughness` 0) or a rough GGX reflector (α =
+/// roughness²). Its Fresnel term is one of `specular` (a Schlick F0 colour),
+/// `eta` + `k` (complex index per channel) or `metal` (a named preset);
+/// without any, `specular` 1: a perfect mirror.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConductorDesc {
+    #[serde(default)]
+    pub roughness: f64,
+    pub specular: Option<Color>,
+    pub eta: Option<Color>,
+    pub k: Option<Color>,
+    pub metal: Option<Metal>,
+    /// Reflect on both sides (default: front only, like glTF without
+    /// `doubleSided`).
+    #[serde(default)]
+    pub two_sided: bool,
+}
+
+/// Named conductors: RGB fits of their measured complex index.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Metal {
+    Gold,
+    Silver,
+    Copper,
+    Aluminium,
+}
+
+impl Metal {
+    /// (η, k) per RGB channel.
+    pub fn eta_k(self) -> ([f64; 3], [f64; 3]) {
+        match self {
+            Metal::Gold => ([0.18299, 0.42108, 1.37340], [3.42420, 2.34590, 1.77040]),
+            Metal::Silver => ([0.15943, 0.14512, 0.13547], [3.92910, 3.19000, 2.38080]),
+            Metal::Copper => ([0.27105, 0.67693, 1.31640], [3.60920, 2.62480, 2.29210]),
+            Metal::Aluminium => ([1.34560, 0.96521, 0.61722], [7.47460, 6.39950, 5.30310]),
+        }
+    }
+}
+
+/// Smooth glass (two-sided): `ior` is the index inside relative to the
+/// side the surface's normal points to.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DielectricDesc {
+    #[serde(default = "default_ior")]
+    pub ior: f64,
+}
+
+fn default_ior() -> f64 {
+    1.5
+}
+
+/// glTF 2.0 metallic-roughness, with glTF's defaults (1, 1, 1).
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PrincipledDesc {
+    #[serde(default = "default_one_color")]
+    pub base_color: Color,
+    #[serde(default = "default_one")]
+    pub metallic: f64,
+    /// Perceptual roughness: α = roughness².
+    #[serde(default = "default_one")]
+    pub roughness: f64,
+    #[serde(default)]
+    pub two_sided: bool,
+}
+
+fn default_one() -> f64 {
+    1.0
+}
+fn default_one_color() -> Color {
+    Color::Grey(1.0)
 }
 
 /// The fields every shape has.
@@ -202,6 +284,119 @@ fn finite3(v: [f64; 3], path: &str) -> Result<DVec3, SceneError> {
     }
 }
 
+/// A colour in [0, 1] per channel.
+fn unit_color(c: Color, path: &str, what: &str, why: &str) -> Result<[f64; 3], SceneError> {
+    let a = color(c, path, what)?;
+    if a.iter().any(|&x| x > 1.0) {
+        return Err(SceneError::invalid(
+            path,
+            format!("{what} must be at most 1 ({why})"),
+        ));
+    }
+    Ok(a)
+}
+
+/// A number in [0, 1].
+fn unit(v: f64, path: &str, what: &str) -> Result<(), SceneError> {
+    if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+        return Err(SceneError::invalid(
+            path,
+            format!("{what} must be between 0 and 1, got {v}"),
+        ));
+    }
+    Ok(())
+}
+
+fn validate_material(m: &MaterialDesc, path: &str) -> Result<(), SceneError> {
+    match m {
+        MaterialDesc::Diffuse(DiffuseDesc { albedo }) => {
+            unit_color(
+                *albedo,
+                &format!("{path}/albedo"),
+                "albedo",
+                "a diffuse surface cannot reflect more than it receives",
+            )?;
+        }
+        MaterialDesc::Conductor(c) => {
+            unit(c.roughness, &format!("{path}/roughness"), "roughness")?;
+            let given: Vec<&str> = [
+                ("specular", c.specular.is_some()),
+                ("eta", c.eta.is_some() || c.k.is_some()),
+                ("metal", c.metal.is_some()),
+            ]
+            .into_iter()
+            .filter_map(|(k, on)| on.then_some(k))
+            .collect();
+            if given.len() > 1 {
+                let second = if given[1] == "eta" && c.eta.is_none() {
+                    "k"
+                } else {
+                    given[1]
+                };
+                return Err(SceneError::invalid(
+                    format!("{path}/{second}"),
+                    format!(
+                        "give one Fresnel model: specular (Schlick F0), eta and k, or metal; got {}",
+                        given.join(" and ")
+                    ),
+                ));
+            }
+            if let Some(s) = c.specular {
+                unit_color(
+                    s,
+                    &format!("{path}/specular"),
+                    "specular",
+                    "it is a reflectance",
+                )?;
+            }
+            match (c.eta, c.k) {
+                (Some(eta), Some(k)) => {
+                    let e = color(eta, &format!("{path}/eta"), "eta")?;
+                    if e.iter().any(|&x| x <= 0.0) {
+                        return Err(SceneError::invalid(
+                            format!("{path}/eta"),
+                            "eta must be positive",
+                        ));
+                    }
+                    color(k, &format!("{path}/k"), "k")?;
+                }
+                (Some(_), None) => {
+                    return Err(SceneError::invalid(
+                        path,
+                        "eta needs k (the imaginary part of the index) too",
+                    ))
+                }
+                (None, Some(_)) => {
+                    return Err(SceneError::invalid(
+                        path,
+                        "k needs eta (the real part of the index) too",
+                    ))
+                }
+                (None, None) => {}
+            }
+        }
+        MaterialDesc::Dielectric(d) => {
+            if !(d.ior.is_finite() && d.ior > 0.0) {
+                return Err(SceneError::invalid(
+                    format!("{path}/ior"),
+                    format!("ior must be a positive number, got {}", d.ior),
+                ));
+            }
+        }
+        MaterialDesc::Principled(p) => {
+            unit_color(
+                p.base_color,
+                &format!("{path}/base_color"),
+                "base_color",
+                "it is a reflectance",
+            )?;
+            unit(p.metallic, &format!("{path}/metallic"), "metallic")?;
+            unit(p.roughness, &format!("{path}/roughness"), "roughness")?;
+        }
+    }
+    Ok(())
+}
+
 fn color(c: Color, path: &str, what: &str) -> Result<[f64; 3], SceneError> {
     let rgb = c.rgb();
     if rgb.iter().any(|x| !x.is_finite() || *x < 0.0) {
@@ -219,17 +414,7 @@ impl SceneDesc {
         self.validate_camera()?;
         for (name, m) in &self.materials {
             let path = format!("/materials/{}", name.replace('~', "~0").replace('/', "~1"));
-            match m {
-                MaterialDesc::Diffuse(DiffuseDesc { albedo }) => {
-                    let a = color(*albedo, &format!("{path}/albedo"), "albedo")?;
-                    if a.iter().any(|&x| x > 1.0) {
-                        return Err(SceneError::invalid(
-                            format!("{path}/albedo"),
-                            "albedo must be at most 1 (a diffuse surface cannot reflect more than it receives)",
-                        ));
-                    }
-                }
-            }
+            validate_material(m, &path)?;
         }
         for (i, shape) in self.shapes.iter().enumerate() {
             let path = format!("/shapes/{i}");

@@ -107,9 +107,12 @@ pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
     let mut materials = std::collections::BTreeMap::new();
     for (name, v) in &raw.materials {
         let path = format!("/materials/{}", name.replace('~', "~0").replace('/', "~1"));
-        let m = match tag(v, &path, &["diffuse"])? {
-            "diffuse" => MaterialDesc::Diffuse(typed(&untag(v), &path)?),
-            _ => unreachable!(),
+        let body = untag(v);
+        let m = match tag(v, &path, &MATERIAL_TYPES)? {
+            "diffuse" => MaterialDesc::Diffuse(typed(&body, &path)?),
+            "conductor" => MaterialDesc::Conductor(typed(&body, &path)?),
+            "dielectric" => MaterialDesc::Dielectric(typed(&body, &path)?),
+            _ => MaterialDesc::Principled(typed(&body, &path)?),
         };
         materials.insert(name.clone(), m);
     }

@@ -29,6 +29,25 @@ fn pointers_name_the_bad_value() {
         (with(r#""shapes": [{"type": "mesh", "positions": [[0,0,0]], "indices": [[0,0,1]]}]"#), "/shapes/0/indices/0/2", "out of range"),
         (with(r#""materials": {"m": {"type": "diffuse", "albedo": [0.5, -0.1, 0.5]}}"#), "/materials/m/albedo", "non-negative"),
         (with(r#""materials": {"m": {"type": "diffuse", "albedo": 1.5}}"#), "/materials/m/albedo", "at most 1"),
+        (with(r#""materials": {"m": {"type": "velvet"}}"#), "/materials/m/type", "principled"),
+        (with(r#""materials": {"m": {"type": "conductor", "roughness": 1.5}}"#), "/materials/m/roughness", "between 0 and 1"),
+        (with(r#""materials": {"m": {"type": "conductor", "roughness": -0.1}}"#), "/materials/m/roughness", "between 0 and 1"),
+        (with(r#""materials": {"m": {"type": "conductor", "roughnes": 0.1}}"#), "/materials/m/roughnes", "unknown field"),
+        (with(r#""materials": {"m": {"type": "conductor", "specular": 1.2}}"#), "/materials/m/specular", "at most 1"),
+        (with(r#""materials": {"m": {"type": "conductor", "specular": 0.9, "metal": "gold"}}"#), "/materials/m/metal", "one Fresnel model"),
+        (with(r#""materials": {"m": {"type": "conductor", "metal": "tin"}}"#), "/materials/m/metal", "unknown variant"),
+        (with(r#""materials": {"m": {"type": "conductor", "eta": [0.2, 0.4, 1.4]}}"#), "/materials/m", "needs k"),
+        (with(r#""materials": {"m": {"type": "conductor", "eta": [0.2, 0, 1.4], "k": 3}}"#), "/materials/m/eta", "positive"),
+        (with(r#""materials": {"m": {"type": "conductor", "eta": 0.2, "k": -3}}"#), "/materials/m/k", "non-negative"),
+        (with(r#""materials": {"m": {"type": "dielectric", "ior": 0}}"#), "/materials/m/ior", "positive"),
+        (with(r#""materials": {"m": {"type": "dielectric", "ior": -1.5}}"#), "/materials/m/ior", "positive"),
+        (with(r#""materials": {"m": {"type": "dielectric", "ior": "glass"}}"#), "/materials/m/ior", "invalid type"),
+        (with(r#""materials": {"m": {"type": "dielectric", "roughness": 0.1}}"#), "/materials/m/roughness", "unknown field"),
+        (with(r#""materials": {"m": {"type": "principled", "metallic": 2}}"#), "/materials/m/metallic", "between 0 and 1"),
+        (with(r#""materials": {"m": {"type": "principled", "roughness": 1.01}}"#), "/materials/m/roughness", "between 0 and 1"),
+        (with(r#""materials": {"m": {"type": "principled", "base_color": [1, 2, 0]}}"#), "/materials/m/base_color", "at most 1"),
+        (with(r#""materials": {"m": {"type": "principled", "base_colour": 1}}"#), "/materials/m/base_colour", "unknown field"),
+        (with(r#""materials": {"a/b": {"type": "principled", "metallic": -1}}"#), "/materials/a~1b/metallic", "between 0 and 1"),
         (with(r#""lights": [{"type": "point", "position": [0,0,0], "intensity": "bright"}]"#), "/lights/0/intensity", "colour"),
         (with(r#""lights": [{"type": "environment", "radiance": 1}, {"type": "environment", "radiance": 2}]"#), "/lights/1", "one environment"),
         (r#"{"camera": {"type": "perspective", "from": [0,0,0], "to": [0,0,0], "fov": 40}}"#.to_string(), "/camera/to", "differ"),
@@ -101,4 +120,49 @@ fn mirrored_quads_keep_their_normal() {
             assert!((p[1] - p[0]).cross(p[2] - p[0]).z > 0.0);
         }
     }
+}
+
+#[test]
+fn materials_build_with_their_defaults() {
+    use crate::render::material::{Fresnel, Material, ALPHA_MIN};
+    let desc = parse_str(&with(
+        r#""materials": {
+            "mirror": {"type": "conductor"},
+            "gold": {"type": "conductor", "metal": "gold", "roughness": 0.5, "two_sided": true},
+            "ior": {"type": "conductor", "eta": [0.2, 0.4, 1.4], "k": 3, "roughness": 0.01},
+            "schlick": {"type": "conductor", "specular": [0.9, 0.6, 0.3], "roughness": 0.2},
+            "glass": {"type": "dielectric"},
+            "water": {"type": "dielectric", "ior": 1.33},
+            "gltf": {"type": "principled"},
+            "paint": {"type": "principled", "base_color": [0.8, 0.1, 0.1], "metallic": 0, "roughness": 0}
+        }"#,
+    ))
+    .unwrap();
+    let scene = build(&desc, &BuildLimits::default()).unwrap();
+    // Materials are stored in name order.
+    let m = |name: &str| {
+        let i = desc.materials.keys().position(|k| k == name).unwrap();
+        scene.materials[i].clone()
+    };
+    assert!(
+        matches!(m("mirror"), Material::Conductor { fresnel: Fresnel::Schlick(f), alpha, two_sided: false } if f == glam::Vec3::ONE && alpha == 0.0)
+    );
+    assert!(
+        matches!(m("gold"), Material::Conductor { fresnel: Fresnel::Complex { .. }, alpha, two_sided: true } if alpha == 0.25)
+    );
+    assert!(matches!(m("ior"), Material::Conductor { alpha, .. } if alpha == ALPHA_MIN));
+    assert!(
+        matches!(m("schlick"), Material::Conductor { fresnel: Fresnel::Schlick(f), .. } if f.x == 0.9)
+    );
+    assert!(matches!(m("glass"), Material::Dielectric { eta } if eta == 1.5));
+    assert!(matches!(m("water"), Material::Dielectric { eta } if eta == 1.33));
+    // glTF's defaults: white, metallic 1, roughness 1.
+    assert!(
+        matches!(m("gltf"), Material::Principled { base_color, metallic, alpha, two_sided: false } if base_color == glam::Vec3::ONE && metallic == 1.0 && alpha == 1.0)
+    );
+    // Roughness 0 is clamped to a narrow lobe, never a delta.
+    assert!(
+        matches!(m("paint"), Material::Principled { alpha, metallic, .. } if alpha == ALPHA_MIN && metallic == 0.0)
+    );
+    assert!(!m("paint").bsdf().is_delta());
 }
