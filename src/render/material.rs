@@ -200,9 +200,69 @@ fn flip_z(v: Vec3) -> Vec3 {
 }
 
 impl Bsdf {
+    // The public methods keep the Lambertian case inline in the path loop
+    // and call out for the others, so a scene of diffuse surfaces pays for
+    // nothing it does not use.
+
     /// fr(wo, wi)·|cos θi|, both directions local. Zero for delta lobes.
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
+        match *self {
+            Bsdf::Diffuse { albedo } => {
+                if wo.z <= 0.0 || wi.z <= 0.0 {
+                    Vec3::ZERO
+                } else {
+                    albedo * (FRAC_1_PI * wi.z)
+                }
+            }
+            _ => self.eval_any(wo, wi),
+        }
+    }
+
+    /// The solid-angle pdf with which `sample` picks `wi` (0 for delta
+    /// lobes).
+    #[inline(always)]
+    pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+        match *self {
+            Bsdf::Diffuse { .. } => {
+                if wo.z <= 0.0 || wi.z <= 0.0 {
+                    0.0
+                } else {
+                    warp::cosine_hemisphere_pdf(wi.z)
+                }
+            }
+            _ => self.pdf_any(wo, wi),
+        }
+    }
+
+    /// Importance-samples fr·|cos θ|: `u` picks the direction, `u_lobe` the
+    /// lobe (reflection or refraction, specular or diffuse).
+    #[inline(always)]
+    pub fn sample(&self, wo: Vec3, u: Vec2, u_lobe: f32) -> Option<BsdfSample> {
+        match *self {
+            Bsdf::Diffuse { albedo } => {
+                if wo.z <= 0.0 {
+                    return None;
+                }
+                let wi = warp::cosine_hemisphere(u);
+                let pdf = warp::cosine_hemisphere_pdf(wi.z);
+                if pdf <= 0.0 {
+                    return None;
+                }
+                Some(BsdfSample {
+                    wi,
+                    weight: albedo,
+                    pdf,
+                    delta: false,
+                })
+            }
+            _ => self.sample_any(wo, u, u_lobe),
+        }
+    }
+
+    /// [`Bsdf::eval`] for every case.
+    #[inline(never)]
+    fn eval_any(&self, wo: Vec3, wi: Vec3) -> Vec3 {
         match *self {
             Bsdf::Diffuse { albedo } => {
                 if wo.z <= 0.0 || wi.z <= 0.0 {
@@ -247,10 +307,9 @@ impl Bsdf {
         }
     }
 
-    /// The solid-angle pdf with which `sample` picks `wi` (0 for delta
-    /// lobes).
-    #[inline]
-    pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
+    /// [`Bsdf::pdf`] for every case.
+    #[inline(never)]
+    fn pdf_any(&self, wo: Vec3, wi: Vec3) -> f32 {
         match *self {
             Bsdf::Diffuse { .. } => {
                 if wo.z <= 0.0 || wi.z <= 0.0 {
@@ -289,10 +348,9 @@ impl Bsdf {
         }
     }
 
-    /// Importance-samples fr·|cos θ|: `u` picks the direction, `u_lobe` the
-    /// lobe (reflection or refraction, specular or diffuse).
-    #[inline]
-    pub fn sample(&self, wo: Vec3, u: Vec2, u_lobe: f32) -> Option<BsdfSample> {
+    /// [`Bsdf::sample`] for every case.
+    #[inline(never)]
+    fn sample_any(&self, wo: Vec3, u: Vec2, u_lobe: f32) -> Option<BsdfSample> {
         match *self {
             Bsdf::Diffuse { albedo } => {
                 if wo.z <= 0.0 {
