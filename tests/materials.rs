@@ -55,11 +55,10 @@ fn view(resolution: u32) -> Value {
 
 fn assert_all(label: &str, s: &radiant::render::Snapshot, expected: f32, tol: f32) {
     for (i, px) in s.mean.data.iter().enumerate() {
-        for c in 0..3 {
+        for (c, v) in px.iter().enumerate() {
             assert!(
-                (px[c] - expected).abs() <= tol,
-                "{label}: pixel {i} channel {c} = {} (expected {expected})",
-                px[c]
+                (v - expected).abs() <= tol,
+                "{label}: pixel {i} channel {c} = {v} (expected {expected})"
             );
         }
     }
@@ -181,27 +180,26 @@ fn glossy_floor_under_a_disk_light() {
     // sampler, against a quadrature of the BSDF's own eval over the light.
     let (le, r, h) = (2.0, 0.5, 1.0);
     let eye = Vec3::new(0.0, -2.0, 0.5);
-    for (base, metallic, roughness) in [(0.8, 0.5, 0.5)] {
-        let scene = json!({
-            "camera": {"type": "perspective", "from": eye.to_array(), "to": [0, 0, 0], "up": [0, 0, 1], "fov": 1e-4, "resolution": [16, 16]},
-            "materials": {"floor": {"type": "principled", "base_color": base, "metallic": metallic, "roughness": roughness}},
-            "shapes": [
-                {"type": "quad", "material": "floor", "transform": [{"scale": 10}]},
-                {"type": "disk", "emission": le, "transform": [{"scale": r}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": [0, 0, h]}]}
-            ]
-        });
-        let m = Material::Principled {
-            base_color: Vec3::splat(base as f32),
-            metallic: metallic as f32,
-            alpha: (roughness * roughness) as f32,
-            two_sided: false,
-        };
-        let expected = disk_integral(&m, eye.normalize(), le, r, h);
-        each(&Strategy::ALL, &SamplerKind::ALL, |st, sa| {
-            let (s, _) = render_json(&scene, &settings(st, sa, 64, 1, None));
-            assert_z(&format!("glossy floor {st:?} {sa:?}"), &s, expected, z());
-        });
-    }
+    let (base, metallic, roughness) = (0.8, 0.5, 0.5);
+    let scene = json!({
+        "camera": {"type": "perspective", "from": eye.to_array(), "to": [0, 0, 0], "up": [0, 0, 1], "fov": 1e-4, "resolution": [16, 16]},
+        "materials": {"floor": {"type": "principled", "base_color": base, "metallic": metallic, "roughness": roughness}},
+        "shapes": [
+            {"type": "quad", "material": "floor", "transform": [{"scale": 10}]},
+            {"type": "disk", "emission": le, "transform": [{"scale": r}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": [0, 0, h]}]}
+        ]
+    });
+    let m = Material::Principled {
+        base_color: Vec3::splat(base as f32),
+        metallic: metallic as f32,
+        alpha: (roughness * roughness) as f32,
+        two_sided: false,
+    };
+    let expected = disk_integral(&m, eye.normalize(), le, r, h);
+    each(&Strategy::ALL, &SamplerKind::ALL, |st, sa| {
+        let (s, _) = render_json(&scene, &settings(st, sa, 64, 1, None));
+        assert_z(&format!("glossy floor {st:?} {sa:?}"), &s, expected, z());
+    });
 }
 
 #[test]

@@ -82,8 +82,9 @@ pub fn next_down(v: f32) -> f32 {
 }
 
 /// Spawn origin for a ray from `p` (absolute error bound `p_err` per
-/// component, geometric normal `n`) leaving towards `w`.
-#[inline]
+/// component, geometric normal `n`) leaving towards `w`. Always inlined: it
+/// runs twice per bounce, and out of line its arguments go through memory.
+#[inline(always)]
 pub fn spawn_origin(p: Vec3, p_err: Vec3, n: Vec3, w: Vec3) -> Vec3 {
     let d = n.abs().dot(p_err);
     let mut offset = n * d;

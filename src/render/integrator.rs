@@ -114,8 +114,11 @@ fn hit_weight<const ST: u8>(pdf_dir: f32, pdf_light: impl FnOnce() -> f32) -> f3
 }
 
 /// The radiance arriving along the camera ray `ray`, estimated with one path.
+///
+/// `GENERAL` false promises that every material is `Diffuse`, so the BSDF is
+/// known at compile time and the loop is the Lambertian one.
 #[inline]
-pub fn li<S: Sampler, const ST: u8>(
+pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
     scene: &Scene,
     mut ray: Ray,
     sampler: &mut S,
@@ -167,7 +170,12 @@ pub fn li<S: Sampler, const ST: u8>(
             break;
         }
         let Some(mat) = shape.material else { break };
-        let bsdf = scene.materials[mat as usize].bsdf();
+        let material = &scene.materials[mat as usize];
+        let bsdf = if GENERAL {
+            material.bsdf()
+        } else {
+            material.diffuse_bsdf()
+        };
         if bsdf.one_sided() && !front {
             break; // the back of a one-sided surface is black
         }

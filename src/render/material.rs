@@ -160,6 +160,19 @@ impl Material {
         }
     }
 
+    /// The BSDF of a material known to be `Diffuse` (black otherwise):
+    /// a path loop for diffuse-only scenes calls this so that every `match`
+    /// on the BSDF folds away.
+    #[inline(always)]
+    pub fn diffuse_bsdf(&self) -> Bsdf {
+        Bsdf::Diffuse {
+            albedo: match *self {
+                Material::Diffuse { albedo } => albedo,
+                _ => Vec3::ZERO,
+            },
+        }
+    }
+
     /// [`Bsdf::eval`] of the material's BSDF.
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
         self.bsdf().eval(wo, wi)
@@ -389,7 +402,7 @@ impl Bsdf {
                         return None;
                     }
                     let pdf = ggx::pdf(alpha, wo, h);
-                    if !(pdf > 0.0) {
+                    if pdf.is_nan() || pdf <= 0.0 {
                         return None;
                     }
                     BsdfSample {
@@ -428,7 +441,7 @@ impl Bsdf {
                 }
                 let wi = if back { flip_z(wi) } else { wi };
                 let pdf = self.pdf(wo, wi);
-                if !(pdf > 0.0) {
+                if pdf.is_nan() || pdf <= 0.0 {
                     return None;
                 }
                 Some(BsdfSample {

@@ -259,6 +259,10 @@ fn run<S: Sampler>(
         spp_target: target,
         ..Progress::default()
     };
+    let diffuse_only = scene
+        .materials
+        .iter()
+        .all(|m| matches!(m, material::Material::Diffuse { .. }));
     let nan = AtomicU64::new(0);
     let rays = AtomicU64::new(0);
     let shadow = AtomicU64::new(0);
@@ -297,6 +301,7 @@ fn run<S: Sampler>(
                         let ray: Ray = camera.ray(Vec2::new(px as f32 + u.x, py as f32 + u.y));
                         let l = integrate::<S>(
                             settings.strategy,
+                            diffuse_only,
                             scene,
                             ray,
                             &mut sampler,
@@ -362,6 +367,7 @@ fn run<S: Sampler>(
 #[inline]
 fn integrate<S: Sampler>(
     strategy: Strategy,
+    diffuse_only: bool,
     scene: &Scene,
     ray: Ray,
     sampler: &mut S,
@@ -369,11 +375,22 @@ fn integrate<S: Sampler>(
     c: &mut Counters,
 ) -> glam::Vec3 {
     use integrator::li;
+    // A scene of only Lambertian surfaces gets a loop compiled for them
+    // alone: model only what a scene needs.
+    macro_rules! go {
+        ($st:expr) => {
+            if diffuse_only {
+                li::<S, { $st.id() }, false>(scene, ray, sampler, params, c)
+            } else {
+                li::<S, { $st.id() }, true>(scene, ray, sampler, params, c)
+            }
+        };
+    }
     match strategy {
-        Strategy::Uniform => li::<S, { Strategy::Uniform.id() }>(scene, ray, sampler, params, c),
-        Strategy::Cosine => li::<S, { Strategy::Cosine.id() }>(scene, ray, sampler, params, c),
-        Strategy::Bsdf => li::<S, { Strategy::Bsdf.id() }>(scene, ray, sampler, params, c),
-        Strategy::Light => li::<S, { Strategy::Light.id() }>(scene, ray, sampler, params, c),
-        Strategy::Mis => li::<S, { Strategy::Mis.id() }>(scene, ray, sampler, params, c),
+        Strategy::Uniform => go!(Strategy::Uniform),
+        Strategy::Cosine => go!(Strategy::Cosine),
+        Strategy::Bsdf => go!(Strategy::Bsdf),
+        Strategy::Light => go!(Strategy::Light),
+        Strategy::Mis => go!(Strategy::Mis),
     }
 }
