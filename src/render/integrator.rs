@@ -155,7 +155,8 @@ pub fn li<S: Sampler, const ST: u8>(
             break;
         }
         let Some(mat) = shape.material else { break };
-        let material = &scene.materials[mat as usize];
+        let material = scene.material_at(mat, &it);
+        let material = &*material;
         if material.one_sided() && !front {
             break; // the back of a one-sided surface is black
         }

@@ -72,6 +72,17 @@ impl Material {
         }
     }
 
+    /// The material with its albedo multiplied by `k` (a texel): how an
+    /// albedo texture applies.
+    #[inline]
+    pub fn tinted(&self, k: Vec3) -> Material {
+        match self {
+            Material::Diffuse { albedo } => Material::Diffuse {
+                albedo: *albedo * k,
+            },
+        }
+    }
+
     /// Whether the material reflects only on its front side.
     pub fn one_sided(&self) -> bool {
         matches!(self, Material::Diffuse { .. })

@@ -6,7 +6,9 @@ use super::camera::Camera;
 use super::geometry::{affine_error, barycentric_error, gamma, Ray};
 use super::light::Lights;
 use super::material::Material;
-use glam::Vec3;
+use super::texture::Texture;
+use glam::{Vec2, Vec3};
+use std::borrow::Cow;
 
 /// What the surface at a hit belongs to.
 #[derive(Clone, Debug)]
@@ -24,6 +26,9 @@ pub struct TriInfo {
     /// Indices into [`Scene::normals`] of its vertex normals, when the mesh
     /// has them.
     pub normals: Option<[u32; 3]>,
+    /// Indices into [`Scene::uvs`] of its texture coordinates, when the
+    /// mesh has them (only meshes with a textured material keep them).
+    pub uvs: Option<[u32; 3]>,
 }
 
 pub struct Scene {
@@ -32,6 +37,11 @@ pub struct Scene {
     pub shapes: Vec<Shape>,
     pub tris: Vec<TriInfo>,
     pub normals: Vec<Vec3>,
+    pub uvs: Vec<Vec2>,
+    /// Image textures, referred to by [`Scene::albedo_maps`].
+    pub textures: Vec<Texture>,
+    /// Per material: the texture its albedo is multiplied by, if any.
+    pub albedo_maps: Vec<Option<u32>>,
     /// Shape of each sphere and disk, by their index in the accel.
     pub sphere_shape: Vec<u32>,
     pub disk_shape: Vec<u32>,
@@ -53,6 +63,8 @@ pub struct Interaction {
     pub ng: Vec3,
     /// Unit shading normal, on the same side as `ng`.
     pub ns: Vec3,
+    /// Texture coordinates (zero where the surface has none).
+    pub uv: Vec2,
     pub shape: u32,
     pub t: f32,
 }
@@ -91,11 +103,20 @@ impl Scene {
                     }
                     None => ng,
                 };
+                let uv = match info.uvs {
+                    Some(ix) => {
+                        self.uvs[ix[0] as usize] * b0
+                            + self.uvs[ix[1] as usize] * hit.b1
+                            + self.uvs[ix[2] as usize] * hit.b2
+                    }
+                    None => Vec2::ZERO,
+                };
                 Interaction {
                     p: pos,
                     p_err: barycentric_error(p, b0, hit.b1, hit.b2),
                     ng,
                     ns,
+                    uv,
                     shape: info.shape,
                     t: hit.t,
                 }
@@ -109,6 +130,7 @@ impl Scene {
                     p_err: (s.center.abs() + (pos - s.center).abs()) * gamma(5),
                     ng: n,
                     ns: n,
+                    uv: Vec2::ZERO,
                     shape: self.sphere_shape[*i as usize],
                     t: hit.t,
                 }
@@ -121,10 +143,23 @@ impl Scene {
                     p_err: affine_error(&d.to_world, local),
                     ng: d.n,
                     ns: d.n,
+                    uv: Vec2::ZERO,
                     shape: self.disk_shape[*i as usize],
                     t: hit.t,
                 }
             }
+        }
+    }
+
+    /// Material `id` at the hit `it`, its textures looked up: the one place
+    /// a texture meets a material. Untextured materials are borrowed as
+    /// they are.
+    #[inline]
+    pub fn material_at(&self, id: u32, it: &Interaction) -> Cow<'_, Material> {
+        let m = &self.materials[id as usize];
+        match self.albedo_maps[id as usize] {
+            None => Cow::Borrowed(m),
+            Some(t) => Cow::Owned(m.tinted(self.textures[t as usize].lookup(it.uv))),
         }
     }
 
@@ -133,6 +168,12 @@ impl Scene {
         self.accel.memory_bytes()
             + self.tris.len() * std::mem::size_of::<TriInfo>()
             + self.normals.len() * std::mem::size_of::<Vec3>()
+            + self.uvs.len() * std::mem::size_of::<Vec2>()
+            + self
+                .textures
+                .iter()
+                .map(Texture::memory_bytes)
+                .sum::<usize>()
     }
 
     pub fn triangle_count(&self) -> usize {
