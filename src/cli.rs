@@ -118,6 +118,21 @@ pub fn read_scene(arg: &str) -> anyhow::Result<(String, String)> {
     )
 }
 
+/// The build limits for the scene `arg` names: a scene file reads its
+/// glTF files from its own folder; a bundled scene has none.
+pub fn scene_limits(arg: &str) -> crate::scene::BuildLimits {
+    let path = std::path::Path::new(arg);
+    if path.is_file() {
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        crate::scene::BuildLimits::with_assets(dir)
+    } else {
+        crate::scene::BuildLimits::default()
+    }
+}
+
 struct Bar {
     bar: Option<ProgressBar>,
 }
@@ -134,7 +149,7 @@ impl Observer for Bar {
 pub fn render_command(args: RenderArgs) -> anyhow::Result<()> {
     let settings = args.settings()?;
     let (name, text) = read_scene(&args.scene)?;
-    let scene = crate::scene::load_str(&text, &Default::default())
+    let scene = crate::scene::load_str(&text, &scene_limits(&args.scene))
         .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     for w in render::warnings(&scene, &settings) {
         eprintln!("warning: {w}");

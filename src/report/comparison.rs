@@ -291,7 +291,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
     }
     .settings()?;
     let (name, text) = read_scene(&args.scene)?;
-    let scene = crate::scene::load_str(&text, &Default::default())
+    let scene = crate::scene::load_str(&text, &crate::cli::scene_limits(&args.scene))
         .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))

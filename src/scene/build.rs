@@ -3,6 +3,7 @@
 //! geometric normal is the transformed (inverse-transpose) normal, emitters
 //! turned into lights, and the BVH built.
 
+use super::assets::AssetRoot;
 use super::desc::*;
 use super::SceneError;
 use crate::render::accel::{Accel, Prim};
@@ -11,18 +12,33 @@ use crate::render::light::{Emitter, Light, Lights};
 use crate::render::material::Material;
 use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
+use crate::render::texture::Texture;
 use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3};
 
-/// Limits on what a scene may ask for.
+/// Limits on what a scene may ask for, and where its files may be.
 #[derive(Clone, Debug)]
 pub struct BuildLimits {
     pub max_triangles: usize,
+    /// The folder `gltf` shapes are read from (the scene file's folder, or
+    /// the server's asset folder); without one, a `gltf` shape is refused.
+    pub asset_root: Option<AssetRoot>,
 }
 
 impl Default for BuildLimits {
     fn default() -> Self {
         BuildLimits {
             max_triangles: 20_000_000,
+            asset_root: None,
+        }
+    }
+}
+
+impl BuildLimits {
+    /// The default limits, with files read from `root`.
+    pub fn with_assets(root: impl Into<std::path::PathBuf>) -> Self {
+        BuildLimits {
+            asset_root: Some(AssetRoot::new(root)),
+            ..BuildLimits::default()
         }
     }
 }
@@ -39,6 +55,10 @@ struct Builder {
     prims: Vec<Prim>,
     tris: Vec<TriInfo>,
     normals: Vec<Vec3>,
+    uvs: Vec<Vec2>,
+    materials: Vec<Material>,
+    albedo_maps: Vec<Option<u32>>,
+    textures: Vec<Texture>,
     spheres: Vec<Sphere>,
     sphere_shape: Vec<u32>,
     disks: Vec<Disk>,
@@ -57,19 +77,27 @@ impl Builder {
 
     /// Adds triangles (world space, f64) of shape `shape`; returns the
     /// non-degenerate ones for light sampling. `facing`, when given, is the
-    /// normal each triangle's winding must agree with.
+    /// normal each triangle's winding must agree with; the index triples
+    /// point into `normals` and `uvs`.
     fn add_triangles(
         &mut self,
         shape: u32,
         tris: impl Iterator<Item = ([DVec3; 3], Option<DVec3>, Option<[u32; 3]>)>,
     ) -> Vec<[Vec3; 3]> {
+        self.add_triangles_uv(shape, tris.map(|(p, f, n)| (p, f, n, None)))
+    }
+
+    fn add_triangles_uv(&mut self, shape: u32, tris: impl Iterator<Item = Tri>) -> Vec<[Vec3; 3]> {
         let mut kept = Vec::new();
-        for (mut p, facing, mut normals) in tris {
+        for (mut p, facing, mut normals, mut uvs) in tris {
             let n = (p[1] - p[0]).cross(p[2] - p[0]);
             if let Some(f) = facing {
                 if n.dot(f) < 0.0 {
                     p.swap(1, 2);
                     if let Some(ix) = normals.as_mut() {
+                        ix.swap(1, 2);
+                    }
+                    if let Some(ix) = uvs.as_mut() {
                         ix.swap(1, 2);
                     }
                 }
@@ -84,13 +112,108 @@ impl Builder {
                 continue;
             }
             let tri = self.tris.len() as u32;
-            self.tris.push(TriInfo { shape, normals });
+            self.tris.push(TriInfo {
+                shape,
+                normals,
+                uvs,
+            });
             self.prims.push(Prim::Tri { p: pf, tri });
             kept.push(pf);
         }
         kept
     }
+
+    /// Adds a shape, an area light when it emits and has area; returns
+    /// its index.
+    fn push_shape(&mut self, material: Option<u32>, emission: Vec3, emitter: Option<Emitter>) {
+        let light = match emitter {
+            Some(emitter) if emission != Vec3::ZERO => {
+                self.lights.push(Light::Area {
+                    emitter,
+                    le: emission,
+                });
+                Some(self.lights.len() as u32 - 1)
+            }
+            _ => None,
+        };
+        self.shapes.push(Shape {
+            material,
+            light,
+            emission: if light.is_some() {
+                emission
+            } else {
+                Vec3::ZERO
+            },
+        });
+    }
+
+    /// Adds the meshes of a glTF file as shapes: one per material, so each
+    /// emissive material is one light. `material`/`emission` given on the
+    /// shape replace the file's.
+    fn add_gltf(
+        &mut self,
+        imp: super::gltf::Import,
+        material: Option<u32>,
+        emission: Option<Vec3>,
+    ) {
+        let tex_base = self.textures.len() as u32;
+        self.textures.extend(imp.textures);
+        let mut by_material: Vec<Vec<super::gltf::Mesh>> = vec![Vec::new(); imp.materials.len()];
+        for m in imp.meshes {
+            let k = m.material;
+            by_material[k].push(m);
+        }
+        for (gm, meshes) in imp.materials.iter().zip(by_material) {
+            if meshes.is_empty() {
+                continue;
+            }
+            let textured = material.is_none() && gm.base_color_texture.is_some();
+            let mat = material.unwrap_or_else(|| {
+                self.materials.push(super::gltf::material(gm));
+                self.albedo_maps
+                    .push(gm.base_color_texture.map(|t| tex_base + t as u32));
+                self.materials.len() as u32 - 1
+            });
+            let shape = self.shapes.len() as u32;
+            let mut kept = Vec::new();
+            for mesh in meshes {
+                let nbase = self.normals.len() as u32;
+                if let Some(n) = &mesh.normals {
+                    self.normals.extend_from_slice(n);
+                }
+                let ubase = self.uvs.len() as u32;
+                let uvs = mesh.uvs.as_ref().filter(|_| textured);
+                if let Some(u) = uvs {
+                    self.uvs.extend_from_slice(u);
+                }
+                let (has_n, has_uv) = (mesh.normals.is_some(), uvs.is_some());
+                let pos = &mesh.positions;
+                kept.extend(self.add_triangles_uv(
+                    shape,
+                    mesh.triangles.iter().map(|t| {
+                        (
+                            t.map(|i| pos[i as usize]),
+                            None,
+                            has_n.then(|| t.map(|i| nbase + i)),
+                            has_uv.then(|| t.map(|i| ubase + i)),
+                        )
+                    }),
+                ));
+            }
+            let le = emission.unwrap_or(Vec3::from(gm.emission));
+            self.push_shape(Some(mat), le, emitter_from_triangles(kept));
+        }
+    }
 }
+
+/// A triangle to add: vertices, the normal to face, and indices of its
+/// vertex normals and texture coordinates.
+type Tri = (
+    [DVec3; 3],
+    Option<DVec3>,
+    Option<[u32; 3]>,
+    Option<[u32; 3]>,
+);
 
 /// Normal matrix: the inverse transpose of the linear part.
 fn normal_matrix(m: &DMat4) -> DMat3 {
@@ -130,6 +253,34 @@ pub fn triangle_count(desc: &SceneDesc) -> usize {
         .sum()
 }
 
+/// Reads every file the scene names, as [`build`] would, without building:
+/// a missing or refused file, an unsupported extension, too many
+/// triangles or a missing camera are found here.
+pub fn check_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneError> {
+    let mut triangles = triangle_count(desc);
+    let mut camera = None;
+    for (i, sd) in desc.shapes.iter().enumerate() {
+        if let ShapeDesc::Gltf(g) = sd {
+            let path = format!("/shapes/{i}");
+            let Some(root) = &limits.asset_root else {
+                return Err(SceneError::unsupported(
+                    format!("{path}/file"),
+                    "gltf shapes need a folder to read files from; this scene was given none",
+                ));
+            };
+            let m = sd.transform(&path)?;
+            let budget = limits.max_triangles.saturating_sub(triangles);
+            let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
+            triangles += imp.triangle_count();
+            camera = camera.or(imp.camera);
+        }
+    }
+    if desc.camera.is_none() {
+        gltf_camera_of(camera, desc.resolution())?;
+    }
+    Ok(())
+}
+
 /// Builds the render scene. `limits` bounds its size.
 pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError> {
     desc.validate()?;
@@ -147,6 +298,10 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         prims: Vec::new(),
         tris: Vec::new(),
         normals: Vec::new(),
+        uvs: Vec::new(),
+        albedo_maps: vec![None; materials.len()],
+        materials,
+        textures: Vec::new(),
         spheres: Vec::new(),
         sphere_shape: Vec::new(),
         disks: Vec::new(),
@@ -169,6 +324,8 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         ));
     }
 
+    let mut gltf_camera = None;
+    let mut triangles = total;
     for (i, sd) in desc.shapes.iter().enumerate() {
         let path = format!("/shapes/{i}");
         let surface = sd.surface();
@@ -177,7 +334,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
             .as_ref()
             .map(|n| names.iter().position(|m| *m == n).unwrap() as u32);
         let emission = rgb(surface.emission);
-        let shape = i as u32;
+        let shape = b.shapes.len() as u32;
         let m = sd.transform(&path)?;
         let nm = normal_matrix(&m);
         let emitter = match sd {
@@ -281,27 +438,24 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                 b.disk_shape.push(shape);
                 Some(Emitter::Disk(disk))
             }
-            ShapeDesc::Gltf(_) => unreachable!("rejected by validate"),
-        };
-        let light = match emitter {
-            Some(emitter) if emission != Vec3::ZERO => {
-                b.lights.push(Light::Area {
-                    emitter,
-                    le: emission,
-                });
-                Some(b.lights.len() as u32 - 1)
+            ShapeDesc::Gltf(g) => {
+                let Some(root) = &limits.asset_root else {
+                    return Err(SceneError::unsupported(
+                        format!("{path}/file"),
+                        "gltf shapes need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
+                    ));
+                };
+                let budget = limits.max_triangles.saturating_sub(triangles);
+                let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
+                triangles += imp.triangle_count();
+                if gltf_camera.is_none() {
+                    gltf_camera = imp.camera.clone();
+                }
+                b.add_gltf(imp, material, surface.emission.map(|e| rgb(Some(e))));
+                continue;
             }
-            _ => None,
         };
-        b.shapes.push(Shape {
-            material,
-            light,
-            emission: if light.is_some() {
-                emission
-            } else {
-                Vec3::ZERO
-            },
-        });
+        b.push_shape(material, emission, emitter);
     }
 
     for l in &desc.lights {
@@ -326,36 +480,43 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         (Vec3::ZERO, 1.0)
     };
 
-    let cam = &desc.camera;
-    let [w, h] = cam.resolution;
-    let projection = match cam.kind {
-        CameraType::Perspective => Projection::Perspective {
-            tan_half: (cam.fov.unwrap().to_radians() * 0.5).tan() as f32,
-        },
-        CameraType::Orthographic => {
-            let [ew, eh] = cam.extent.unwrap();
-            Projection::Orthographic {
-                extent: Vec2::new(ew as f32, eh as f32),
-            }
+    let camera = match &desc.camera {
+        Some(cam) => {
+            let [w, h] = cam.resolution;
+            let projection = match cam.kind {
+                CameraType::Perspective => Projection::Perspective {
+                    tan_half: (cam.fov.unwrap().to_radians() * 0.5).tan() as f32,
+                },
+                CameraType::Orthographic => {
+                    let [ew, eh] = cam.extent.unwrap();
+                    Projection::Orthographic {
+                        extent: Vec2::new(ew as f32, eh as f32),
+                    }
+                }
+            };
+            Camera::look_at(
+                v3(DVec3::from_array(cam.from)),
+                v3(DVec3::from_array(cam.to)),
+                v3(DVec3::from_array(cam.up)),
+                projection,
+                w,
+                h,
+            )
         }
+        None => gltf_camera_of(gltf_camera, desc.resolution())?,
     };
-    let camera = Camera::look_at(
-        v3(DVec3::from_array(cam.from)),
-        v3(DVec3::from_array(cam.to)),
-        v3(DVec3::from_array(cam.up)),
-        projection,
-        w,
-        h,
-    );
 
     let lights = Lights::new(b.lights, radius.max(f32::MIN_POSITIVE));
     let accel = Accel::build(b.prims, b.spheres, b.disks);
     Ok(Scene {
         camera,
-        materials,
+        materials: b.materials,
+        albedo_maps: b.albedo_maps,
+        textures: b.textures,
         shapes: b.shapes,
         tris: b.tris,
         normals: b.normals,
+        uvs: b.uvs,
         sphere_shape: b.sphere_shape,
         disk_shape: b.disk_shape,
         accel,
@@ -363,6 +524,62 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         bounds_center: center,
         bounds_radius: radius,
     })
+}
+
+/// The camera of a scene that names none: the glTF file's, at the scene's
+/// resolution (its aspect ratio wins over the file's).
+fn gltf_camera_of(
+    cam: Option<super::gltf::GltfCamera>,
+    [w, h]: [u32; 2],
+) -> Result<Camera, SceneError> {
+    use super::gltf::GltfProjection;
+    let Some(cam) = cam else {
+        return Err(SceneError::invalid(
+            "/camera",
+            "the scene has no camera and none of its glTF files has one: add a camera",
+        ));
+    };
+    let bad = |what: &str| {
+        SceneError::invalid(
+            "/camera",
+            format!("the scene has no camera, and the glTF file's camera {what}"),
+        )
+    };
+    let forward = cam.to - cam.from;
+    if !(cam.from.is_finite() && forward.is_finite() && cam.up.is_finite())
+        || forward.length() == 0.0
+        || forward.normalize().cross(cam.up.normalize()).length() < 1e-6
+    {
+        return Err(bad(
+            "is degenerate (its transform flattens or loses the view direction)",
+        ));
+    }
+    let projection = match cam.projection {
+        GltfProjection::Perspective { yfov_deg } => {
+            if !(yfov_deg > 0.0 && yfov_deg < 180.0) {
+                return Err(bad(&format!("has yfov {yfov_deg}°, not between 0 and 180")));
+            }
+            Projection::Perspective {
+                tan_half: (yfov_deg.to_radians() * 0.5).tan() as f32,
+            }
+        }
+        GltfProjection::Orthographic { height } => {
+            if !(height.is_finite() && height > 0.0) {
+                return Err(bad("has no height (ymag)"));
+            }
+            Projection::Orthographic {
+                extent: Vec2::new((height * w as f64 / h as f64) as f32, height as f32),
+            }
+        }
+    };
+    Ok(Camera::look_at(
+        v3(cam.from),
+        v3(cam.to),
+        v3(cam.up),
+        projection,
+        w,
+        h,
+    ))
 }
 
 fn unit(axis: usize) -> [f64; 3] {

@@ -9,7 +9,10 @@ use std::collections::BTreeMap;
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneDesc {
-    pub camera: CameraDesc,
+    /// May be left out when a glTF file brings a camera: the first one in
+    /// the scene graph of the first `gltf` shape that has one is used.
+    #[serde(default)]
+    pub camera: Option<CameraDesc>,
     #[serde(default)]
     pub materials: BTreeMap<String, MaterialDesc>,
     #[serde(default)]
@@ -297,11 +300,17 @@ impl SceneDesc {
                         }
                     }
                 }
-                ShapeDesc::Gltf(_) => {
-                    return Err(SceneError::unsupported(
-                        format!("{path}/type"),
-                        "gltf shapes are not supported yet",
-                    ));
+                ShapeDesc::Gltf(g) => {
+                    let fp = format!("{path}/file");
+                    super::assets::check_relative(&g.file)
+                        .map_err(|e| SceneError::invalid(&fp, e.0))?;
+                    let lower = g.file.to_ascii_lowercase();
+                    if !(lower.ends_with(".gltf") || lower.ends_with(".glb")) {
+                        return Err(SceneError::invalid(
+                            fp,
+                            format!("{:?} is not a .gltf or .glb file", g.file),
+                        ));
+                    }
                 }
                 ShapeDesc::Quad(_) | ShapeDesc::Cube(_) | ShapeDesc::Disk(_) => {}
             }
@@ -332,8 +341,23 @@ impl SceneDesc {
         Ok(())
     }
 
+    /// The resolution the scene asks for: its camera's, else the default.
+    pub fn resolution(&self) -> [u32; 2] {
+        self.camera
+            .as_ref()
+            .map_or_else(default_resolution, |c| c.resolution)
+    }
+
     fn validate_camera(&self) -> Result<(), SceneError> {
-        let c = &self.camera;
+        let Some(c) = &self.camera else {
+            if self.shapes.iter().any(|s| matches!(s, ShapeDesc::Gltf(_))) {
+                return Ok(()); // the glTF file's camera, checked when built
+            }
+            return Err(SceneError::invalid(
+                "",
+                "missing field `camera` (only a scene with a gltf shape may leave it out, to use the file's camera)",
+            ));
+        };
         let from = finite3(c.from, "/camera/from")?;
         let to = finite3(c.to, "/camera/to")?;
         let up = finite3(c.up, "/camera/up")?;

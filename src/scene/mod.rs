@@ -16,12 +16,15 @@
 //!
 //! [`render::Scene`]: crate::render::Scene
 
+pub mod assets;
 mod build;
 mod bundled;
 mod desc;
+pub mod gltf;
 mod transform;
 
-pub use build::{build, triangle_count, BuildLimits};
+pub use assets::AssetRoot;
+pub use build::{build, check_files, triangle_count, BuildLimits};
 pub use bundled::{bundled, BUNDLED};
 pub use desc::*;
 
@@ -95,7 +98,8 @@ pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]
     struct Raw {
-        camera: CameraDesc,
+        #[serde(default)]
+        camera: Option<CameraDesc>,
         #[serde(default)]
         materials: std::collections::BTreeMap<String, serde_json::Value>,
         #[serde(default)]

@@ -22,7 +22,11 @@ fn pointers_name_the_bad_value() {
         (with(r#""shapes": [{"type": "quad"}, {"type": "sphere", "center": [0,0,0], "radius": 1, "radiuss": 2}]"#), "/shapes/1/radiuss", "unknown field"),
         (with(r#""shapes": [{"type": "quad", "material": "nope"}]"#), "/shapes/0/material", "no material named"),
         (with(r#""shapes": [{"type": "torus"}]"#), "/shapes/0/type", "torus"),
-        (with(r#""shapes": [{"type": "gltf", "file": "a.glb"}]"#), "/shapes/0/type", "not supported yet"),
+        (with(r#""shapes": [{"type": "gltf", "file": "../a.glb"}]"#), "/shapes/0/file", "'..' would leave the asset folder"),
+        (with(r#""shapes": [{"type": "gltf", "file": "/etc/a.glb"}]"#), "/shapes/0/file", "absolute paths are not allowed"),
+        (with(r#""shapes": [{"type": "gltf", "file": "file:///etc/a.glb"}]"#), "/shapes/0/file", "file: URIs are not allowed"),
+        (with(r#""shapes": [{"type": "gltf", "file": "a.obj"}]"#), "/shapes/0/file", "not a .gltf or .glb"),
+        (r#"{"shapes": [{"type": "quad"}]}"#.to_string(), "", "missing field `camera`"),
         (with(r#""shapes": [{"type": "quad", "transform": [1,0,0,0, 0,1,0,0, 0,0,0,0, 0,0,0,1]}]"#), "/shapes/0/transform", "singular"),
         (with(r#""shapes": [{"type": "quad", "transform": [{"rotate": {"axis": [0,0,0], "angle": 3}}]}]"#), "/shapes/0/transform/0/rotate/axis", "zero"),
         (with(r#""shapes": [{"type": "quad", "transform": [{"spin": 3}]}]"#), "/shapes/0/transform/0/spin", "unknown transform step"),
@@ -80,11 +84,24 @@ fn transforms_compose_in_order() {
 #[test]
 fn triangle_limit_is_enforced() {
     let desc = parse_str(&with(r#""shapes": [{"type": "cube"}]"#)).unwrap();
-    let e = build(&desc, &BuildLimits { max_triangles: 11 })
-        .err()
-        .unwrap();
+    let e = build(
+        &desc,
+        &BuildLimits {
+            max_triangles: 11,
+            ..Default::default()
+        },
+    )
+    .err()
+    .unwrap();
     assert_eq!(e.kind, SceneErrorKind::TooLarge);
-    assert!(build(&desc, &BuildLimits { max_triangles: 12 }).is_ok());
+    assert!(build(
+        &desc,
+        &BuildLimits {
+            max_triangles: 12,
+            ..Default::default()
+        }
+    )
+    .is_ok());
 }
 
 #[test]
