@@ -8,6 +8,11 @@ info:
     fetch its latest progressive frame as PNG or EXR, or watch the frames live
     as a multipart stream (usable as `<img src>`) or as Server-Sent Events.
 
+    A scene's `gltf` shapes name files by a path relative to the server's
+    asset folder: upload them first with `PUT /v1/assets/{path}` (a .glb,
+    or a .gltf with its buffers and images at the paths its URIs give),
+    then submit the job.
+
     Every error is `{"error": {"code", "message", "path"}}`: `path` is the
     JSON pointer of the bad value when there is one. 4xx statuses are the
     client's mistakes, 5xx the server's.
@@ -18,6 +23,7 @@ servers:
 tags:
   - name: jobs
   - name: streams
+  - name: assets
   - name: service
 paths:
   /v1/jobs:
@@ -194,6 +200,71 @@ paths:
               schema: {type: string}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+  /v1/assets:
+    get:
+      tags: [assets]
+      operationId: listAssets
+      summary: The uploaded asset files
+      responses:
+        '200':
+          description: Every file in the asset folder, by path.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/AssetList'}
+        '500': {$ref: '#/components/responses/Internal'}
+  /v1/assets/{path}:
+    parameters:
+      - name: path
+        in: path
+        required: true
+        description: |
+          Where the file goes, relative to the asset folder, with `/` between
+          folders (`models/duck.glb`); a scene's `gltf` shape names it by the
+          same path. Absolute paths, `..`, empty parts, backslashes and URI
+          schemes (`file:`) are refused.
+        schema: {type: string, examples: [models/duck.glb]}
+    put:
+      tags: [assets]
+      operationId: putAsset
+      summary: Upload a file a scene refers to (a glTF model, its buffer or image)
+      description: |
+        The body is the file's bytes, whatever its content type (e.g.
+        `model/gltf-binary`, `model/gltf+json`, `application/octet-stream`,
+        `image/png`), at most the server's `--max-asset-bytes` (64 MiB by
+        default). It is stored whole before it is visible, so a job never
+        reads half an upload; an existing file at the path is replaced.
+        The file is checked when a job names it (`POST /v1/jobs`): a .gltf
+        whose buffer or image URI leaves the asset folder, a missing file
+        or an unsupported required glTF extension is then a 422.
+      requestBody:
+        required: true
+        content:
+          application/octet-stream:
+            schema: {type: string, contentMediaType: application/octet-stream}
+      responses:
+        '201':
+          description: Stored, new.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Asset'}
+        '200':
+          description: Stored, replacing the file that was there.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Asset'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '409':
+          description: 'A folder of the path is a file, or the path is a folder (`asset_conflict`).'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '422':
+          description: 'The path is refused (`invalid_asset_path`); the message says why.'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '500': {$ref: '#/components/responses/Internal'}
   /v1/scenes:
     get:
       tags: [service]
@@ -288,9 +359,12 @@ components:
       description: |
         Readable but wrong, with the JSON pointer of the bad value in `path`:
         `invalid_request` (unknown or missing keys, bad priority),
-        `invalid_settings`, `invalid_scene`, `unknown_scene`,
-        `unsupported_scene`, `limit_exceeded` (resolution, spp, time limit,
-        triangles over the server's limits).
+        `invalid_settings`, `invalid_scene` (also a `gltf` file that is
+        missing, malformed, or refers outside the asset folder),
+        `unknown_scene`, `unsupported_scene` (e.g. a glTF file requiring an
+        extension this server lacks, named in the message),
+        `limit_exceeded` (resolution, spp, time limit, triangles over the
+        server's limits).
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -364,8 +438,12 @@ components:
           description: '[width, height], overriding the camera''s.'
     Scene:
       type: object
-      description: A scene, JSON version 1 (see the contract); validated by the server.
-      required: [camera]
+      description: |
+        A scene, JSON version 1 (see the contract); validated by the server.
+        `camera` may be left out when a `gltf` shape's file has a camera:
+        the first one found is used, at the settings' (or default)
+        resolution. `gltf` files are read from the asset folder (see
+        `PUT /v1/assets/{path}`).
       properties:
         camera: {type: object}
         materials: {type: object}
@@ -503,6 +581,21 @@ components:
               shapes: {type: integer}
               lights: {type: integer}
               scene: {$ref: '#/components/schemas/Scene'}
+    Asset:
+      type: object
+      additionalProperties: false
+      required: [path, bytes]
+      properties:
+        path: {type: string, description: 'The path a scene names it by.'}
+        bytes: {type: integer, minimum: 0}
+    AssetList:
+      type: object
+      additionalProperties: false
+      required: [assets]
+      properties:
+        assets:
+          type: array
+          items: {$ref: '#/components/schemas/Asset'}
     Health:
       type: object
       required: [status]

@@ -154,9 +154,7 @@ async fn run_job(state: &AppState, job: Claimed) {
         error: None,
     };
     let pool = state.pool.clone();
-    let limits = BuildLimits {
-        max_triangles: state.config.limits.max_triangles,
-    };
+    let limits: BuildLimits = state.config.build_limits();
     let pass_seconds = state.config.frame_interval.as_secs_f64().clamp(0.02, 0.25);
     let scene_value = job.scene;
     let settings = job.settings;

@@ -10,6 +10,7 @@
 //! Rendering, scene parsing and image encoding never run on the async
 //! threads: they run on blocking threads inside one shared rayon pool.
 
+mod assets;
 mod error;
 mod jobs;
 mod metrics;
@@ -71,6 +72,9 @@ pub struct ServeArgs {
     /// Most triangles in a scene.
     #[arg(long, default_value_t = Limits::default().max_triangles)]
     pub max_triangles: usize,
+    /// Largest uploaded asset file (PUT /v1/assets/...), in bytes.
+    #[arg(long, default_value_t = Limits::default().max_asset_bytes)]
+    pub max_asset_bytes: usize,
     /// Most jobs waiting in the queue; more are refused with 429.
     #[arg(long, default_value_t = Limits::default().max_queue)]
     pub max_queue: usize,
@@ -86,6 +90,7 @@ pub struct Limits {
     pub max_time_limit_s: f64,
     pub max_triangles: usize,
     pub max_queue: usize,
+    pub max_asset_bytes: usize,
 }
 
 impl Default for Limits {
@@ -98,6 +103,7 @@ impl Default for Limits {
             max_time_limit_s: 24.0 * 3600.0,
             max_triangles: 5_000_000,
             max_queue: 1000,
+            max_asset_bytes: 64 << 20,
         }
     }
 }
@@ -116,6 +122,20 @@ pub struct Config {
 }
 
 impl Config {
+    /// The folder uploaded assets (glTF files, their buffers and images)
+    /// live in; scenes' `gltf` shapes are resolved in it.
+    pub fn asset_dir(&self) -> PathBuf {
+        self.data_dir.join("assets")
+    }
+
+    /// What a scene is built with on this server.
+    pub fn build_limits(&self) -> crate::scene::BuildLimits {
+        crate::scene::BuildLimits {
+            max_triangles: self.limits.max_triangles,
+            asset_root: Some(crate::scene::AssetRoot::new(self.asset_dir())),
+        }
+    }
+
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         Config {
             data_dir: data_dir.into(),
@@ -142,6 +162,7 @@ impl From<&ServeArgs> for Config {
                 max_time_limit_s: a.max_time_limit_s,
                 max_triangles: a.max_triangles,
                 max_queue: a.max_queue,
+                max_asset_bytes: a.max_asset_bytes,
             },
         }
     }
@@ -177,6 +198,10 @@ impl std::ops::Deref for AppState {
 /// starts the workers on the current tokio runtime.
 pub async fn start(config: Config) -> anyhow::Result<AppState> {
     let store = store::Store::open(&config.data_dir).await?;
+    let asset_dir = config.asset_dir();
+    tokio::fs::create_dir_all(&asset_dir)
+        .await
+        .with_context(|| format!("cannot create the asset folder {}", asset_dir.display()))?;
     let requeued = store.recover().await.context("cannot recover jobs")?;
     if requeued > 0 {
         tracing::info!(

@@ -31,6 +31,8 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/jobs/{id}/frames"),
     ("GET", "/v1/jobs/{id}/events"),
     ("GET", "/v1/scenes"),
+    ("GET", "/v1/assets"),
+    ("PUT", "/v1/assets/{path}"),
     ("GET", "/healthz"),
     ("GET", "/metrics"),
     ("GET", "/openapi.yaml"),
@@ -49,6 +51,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/jobs/{id}/frames", get(streams::frames))
         .route("/v1/jobs/{id}/events", get(streams::events))
         .route("/v1/scenes", get(scenes))
+        .merge(super::assets::router(state.config.limits.max_asset_bytes))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
         .route("/openapi.yaml", get(openapi))
@@ -137,7 +140,9 @@ async fn create(
         }
     }
     let limits = state.config.limits.clone();
-    let valid = tokio::task::spawn_blocking(move || submit::validate(&body, &limits)).await??;
+    let build = state.config.build_limits();
+    let valid =
+        tokio::task::spawn_blocking(move || submit::validate(&body, &limits, &build)).await??;
     let queued = state.store.count_queued().await?;
     if queued as usize >= state.config.limits.max_queue {
         return Err(ApiError::QueueFull {
@@ -397,7 +402,7 @@ pub fn bundled_scenes() -> serde_json::Value {
             let desc = crate::scene::parse_value(&scene).ok()?;
             Some(serde_json::json!({
                 "name": name,
-                "resolution": desc.camera.resolution,
+                "resolution": desc.resolution(),
                 "shapes": desc.shapes.len(),
                 "lights": desc.lights.len(),
                 "scene": scene,

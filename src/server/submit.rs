@@ -70,7 +70,11 @@ pub fn parse_scene(scene: &Value) -> Result<SceneDesc, ApiError> {
     }
 }
 
-pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
+pub fn validate(
+    body: &[u8],
+    limits: &Limits,
+    build: &scene::BuildLimits,
+) -> Result<Valid, ApiError> {
     let value: Value = serde_json::from_slice(body).map_err(|e| ApiError::BadRequest {
         code: "malformed_json",
         message: format!("the body is not valid JSON: {e}"),
@@ -121,9 +125,13 @@ pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
     let desc = parse_scene(&req.scene)?;
     let (resolution, res_path) = match settings.resolution {
         Some(r) => (r, "/settings/resolution"),
-        None => (desc.camera.resolution, "/scene/camera/resolution"),
+        None => (desc.resolution(), "/scene/camera/resolution"),
     };
     check_limits(&settings, &desc, resolution, res_path, limits)?;
+    // Files the scene names are read now, so a missing or refused file, an
+    // unsupported extension or too many triangles is the client's 4xx, not
+    // a failed job later.
+    scene::check_files(&desc, build).map_err(|e| scene_error(e.under("/scene")))?;
     Ok(Valid {
         scene_name: req.scene.as_str().map(str::to_string),
         scene: req.scene,
