@@ -416,4 +416,12 @@ fn a_scene_without_textures_keeps_no_uvs() {
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
     let s = build_in(&models, &json!({"shapes": [{"type": "gltf", "file": "models/still-life.glb"}], "camera": probe_camera([0.0, 3.0, 6.0], [0.0, 0.5, 0.0])})).unwrap();
     assert!(s.triangle_count() > 500 && s.textures.len() == 1);
+    // Memory: at most 200 bytes a triangle besides the textures.
+    let tex: usize = s.textures.iter().map(|t| t.memory_bytes()).sum();
+    let per_tri = (s.memory_bytes() - tex) as f64 / s.triangle_count() as f64;
+    assert!(per_tri <= 200.0, "{per_tri:.1} bytes a triangle");
+    eprintln!(
+        "still-life: {} triangles, {per_tri:.1} bytes a triangle besides {tex} bytes of texture",
+        s.triangle_count()
+    );
 }
