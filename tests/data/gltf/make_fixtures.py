@@ -258,6 +258,11 @@ def still_life():
     for k, (m, c, p) in enumerate(zip(shapes, colours, places)):
         if k == 1:
             m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+        if k > 0:
+            # Flat faces: vertices of different faces not shared, so the
+            # exported normals are the faces' (a box with averaged normals
+            # looks like a cushion).
+            m.unmerge_vertices()
         m.visual = trimesh.visual.TextureVisuals(
             material=trimesh.visual.material.PBRMaterial(baseColorFactor=c, metallicFactor=0.0, roughnessFactor=0.5)
         )
