@@ -170,7 +170,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
             break;
         }
         let Some(mat) = shape.material else { break };
-        let material = &scene.materials[mat as usize];
+        let material = scene.material_at(mat, &it);
         let bsdf = if GENERAL {
             material.bsdf()
         } else {

@@ -130,8 +130,9 @@ pub struct BsdfSample {
 }
 
 impl Material {
-    /// The BSDF at a hit. This is where textured colours will be looked up
-    /// (by the hit's uv); today every colour is constant.
+    /// The BSDF of the material, with its constant colours (a textured
+    /// colour is applied first by [`Material::tinted`], see
+    /// `Scene::material_at`).
     #[inline(always)]
     pub fn bsdf(&self) -> Bsdf {
         match *self {
@@ -191,6 +192,28 @@ impl Material {
     /// Whether the material reflects only on its front side.
     pub fn one_sided(&self) -> bool {
         self.bsdf().one_sided()
+    }
+
+    /// The material with its colour (a diffuse albedo, a principled base
+    /// colour) multiplied by `k`, a texel: how a colour texture applies.
+    /// Conductors and glass have no texturable colour.
+    #[inline]
+    pub fn tinted(&self, k: Vec3) -> Material {
+        match *self {
+            Material::Diffuse { albedo } => Material::Diffuse { albedo: albedo * k },
+            Material::Principled {
+                base_color,
+                metallic,
+                alpha,
+                two_sided,
+            } => Material::Principled {
+                base_color: base_color * k,
+                metallic,
+                alpha,
+                two_sided,
+            },
+            Material::Conductor { .. } | Material::Dielectric { .. } => self.clone(),
+        }
     }
 }
 

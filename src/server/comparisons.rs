@@ -89,6 +89,7 @@ pub async fn create(
     let body = body.map_err(|e| routes::body_error(&state, e))?;
     routes::require_json(&headers)?;
     let limits = state.config.limits.clone();
+    let build = state.config.build_limits();
     let (req, valid, point_lights) = tokio::task::spawn_blocking(move || {
         let value = submit::parse_json(&body)?;
         if !value.is_object() {
@@ -102,7 +103,7 @@ pub async fn create(
             "settings": req.settings,
             "priority": req.priority,
         });
-        let valid = submit::validate_value(job, &limits)?;
+        let valid = submit::validate_value(job, &limits, &build)?;
         let desc = submit::parse_scene(&valid.scene)?;
         let points = desc
             .lights

@@ -41,6 +41,8 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/comparisons/{id}"),
     ("GET", "/v1/comparisons/{id}/report.svg"),
     ("GET", "/v1/scenes"),
+    ("GET", "/v1/assets"),
+    ("PUT", "/v1/assets/{path}"),
     ("GET", "/healthz"),
     ("GET", "/metrics"),
     ("GET", "/openapi.yaml"),
@@ -69,6 +71,7 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/comparisons/{id}", get(comparisons::get))
         .route("/v1/comparisons/{id}/report.svg", get(comparisons::svg))
         .route("/v1/scenes", get(scenes))
+        .merge(super::assets::router(state.config.limits.max_asset_bytes))
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
         .route("/openapi.yaml", get(openapi))
@@ -130,7 +133,9 @@ async fn create(
     let body = body.map_err(|e| body_error(state, e))?;
     require_json(headers)?;
     let limits = state.config.limits.clone();
-    let valid = tokio::task::spawn_blocking(move || submit::validate(&body, &limits)).await??;
+    let build = state.config.build_limits();
+    let valid =
+        tokio::task::spawn_blocking(move || submit::validate(&body, &limits, &build)).await??;
     if let Some(r) = &valid.reference {
         reference::check(state, r, valid.resolution).await?;
     }
@@ -444,7 +449,7 @@ pub fn bundled_scenes() -> serde_json::Value {
             let desc = crate::scene::parse_value(&scene).ok()?;
             Some(serde_json::json!({
                 "name": name,
-                "resolution": desc.camera.resolution,
+                "resolution": desc.resolution(),
                 "shapes": desc.shapes.len(),
                 "lights": desc.lights.len(),
                 "scene": scene,

@@ -82,12 +82,20 @@ pub fn parse_json(body: &[u8]) -> Result<Value, ApiError> {
     })
 }
 
-pub fn validate(body: &[u8], limits: &Limits) -> Result<Valid, ApiError> {
-    validate_value(parse_json(body)?, limits)
+pub fn validate(
+    body: &[u8],
+    limits: &Limits,
+    build: &scene::BuildLimits,
+) -> Result<Valid, ApiError> {
+    validate_value(parse_json(body)?, limits, build)
 }
 
 /// Checks a job request already read as JSON.
-pub fn validate_value(value: Value, limits: &Limits) -> Result<Valid, ApiError> {
+pub fn validate_value(
+    value: Value,
+    limits: &Limits,
+    build: &scene::BuildLimits,
+) -> Result<Valid, ApiError> {
     if !value.is_object() {
         return Err(ApiError::unprocessable(
             "invalid_request",
@@ -134,9 +142,13 @@ pub fn validate_value(value: Value, limits: &Limits) -> Result<Valid, ApiError> 
     let desc = parse_scene(&req.scene)?;
     let (resolution, res_path) = match settings.resolution {
         Some(r) => (r, "/settings/resolution"),
-        None => (desc.camera.resolution, "/scene/camera/resolution"),
+        None => (desc.resolution(), "/scene/camera/resolution"),
     };
     check_limits(&settings, &desc, resolution, res_path, limits)?;
+    // Files the scene names are read now, so a missing or refused file, an
+    // unsupported extension or too many triangles is the client's 4xx, not
+    // a failed job later.
+    scene::check_files(&desc, build).map_err(|e| scene_error(e.under("/scene")))?;
     Ok(Valid {
         scene_name: req.scene.as_str().map(str::to_string),
         scene: req.scene,
