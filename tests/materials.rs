@@ -153,6 +153,33 @@ fn glass_sphere_in_a_white_environment_is_white() {
     });
 }
 
+#[test]
+fn glass_stays_white_at_every_scale() {
+    // Refracted rays start on the far side of the surface past its error
+    // bound (spawn_origin), at any scale and far from the origin: a ray
+    // spawned on the wrong side would re-hit the surface or skip the
+    // sphere, and a pixel would stop being exactly 1.
+    for (scale, offset) in [(1e-4f64, 0.0f64), (1e5, 0.0), (1.0, 1e4)] {
+        let c = [offset, offset, 0.0];
+        let scene = json!({
+            "camera": {"type": "perspective", "from": [offset, offset - 4.0 * scale, 0.3 * scale], "to": c, "up": [0, 0, 1], "fov": 45, "resolution": [16, 16]},
+            "materials": {"glass": {"type": "dielectric", "ior": 1.5}},
+            "shapes": [{"type": "sphere", "material": "glass", "center": c, "radius": scale}],
+            "lights": [{"type": "environment", "radiance": 1}]
+        });
+        for st in [Strategy::Bsdf, Strategy::Mis] {
+            let (s, p) = render_json(&scene, &settings(st, SamplerKind::Sobol, 4, 1000, None));
+            assert_eq!(p.nan_samples, 0);
+            assert_all(
+                &format!("glass at scale {scale}, offset {offset} {st:?}"),
+                &s,
+                1.0,
+                1e-4,
+            );
+        }
+    }
+}
+
 /// ∫ Le·f(wo, wi)·cos θi dω over a disk light of radius `r` at height `h`
 /// over the origin, facing down, for the receiver's BSDF `m` (normal +z):
 /// the midpoint rule on a polar grid of the disk in area measure,
