@@ -154,6 +154,37 @@ fn glass_sphere_in_a_white_environment_is_white() {
 }
 
 #[test]
+fn camera_inside_glass_sees_radiance_times_eta_squared() {
+    // Radiance/η² is what crosses a boundary unchanged, so from inside glass
+    // of index η the white sky has radiance η² — exactly, on every path
+    // (reflections inside carry 1, the way out (η_o/η_i)² = η²). A camera
+    // outside cannot tell η² from any other symmetric scaling; this can.
+    // The camera is near the centre, so every ray meets the surface at
+    // sin θ ≤ 0.23 < 1/η: none is trapped by total internal reflection.
+    for ior in [1.5f32, 2.4] {
+        let scene = json!({
+            "camera": {"type": "perspective", "from": [0.1, -0.2, 0.05], "to": [0, 1, 0], "up": [0, 0, 1], "fov": 90, "resolution": [16, 16]},
+            "materials": {"glass": {"type": "dielectric", "ior": ior}},
+            "shapes": [{"type": "sphere", "material": "glass", "center": [0, 0, 0], "radius": 1}],
+            "lights": [{"type": "environment", "radiance": 1}]
+        });
+        for st in Strategy::ALL {
+            let (s, p) = render_json(
+                &scene,
+                &settings(st, SamplerKind::Independent, 4, 1000, None),
+            );
+            assert_eq!(p.nan_samples, 0);
+            assert_all(
+                &format!("inside glass {ior} {st:?}"),
+                &s,
+                ior * ior,
+                1e-4 * ior * ior,
+            );
+        }
+    }
+}
+
+#[test]
 fn glass_stays_white_at_every_scale() {
     // Refracted rays start on the far side of the surface past its error
     // bound (spawn_origin), at any scale and far from the origin: a ray
