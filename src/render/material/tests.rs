@@ -102,8 +102,9 @@ fn chi2_principled_mixture() {
         for deg in ANGLES {
             let m = principled(base, 0.3, r);
             // (The coarse bins cannot integrate a lobe narrower than their
-            // 0.01 rad quadrature steps.)
-            let spreads: &[f64] = if lobe_spread(r) >= 0.1 {
+            // 0.01 rad quadrature steps; for the widest lobes they are the
+            // lobe's own bins.)
+            let spreads: &[f64] = if (0.1..1.0).contains(&lobe_spread(r)) {
                 &[lobe_spread(r), 1.0]
             } else {
                 &[lobe_spread(r)]
