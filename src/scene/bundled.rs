@@ -5,6 +5,7 @@
 pub const BUNDLED: &[(&str, &str)] = &[
     ("cornell-box", include_str!("../../scenes/cornell-box.json")),
     ("furnace", include_str!("../../scenes/furnace.json")),
+    ("materials", include_str!("../../scenes/materials.json")),
     ("small-light", include_str!("../../scenes/small-light.json")),
     ("spheres", include_str!("../../scenes/spheres.json")),
 ];
