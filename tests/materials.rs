@@ -153,6 +153,64 @@ fn glass_sphere_in_a_white_environment_is_white() {
     });
 }
 
+#[test]
+fn camera_inside_glass_sees_radiance_times_eta_squared() {
+    // Radiance/η² is what crosses a boundary unchanged, so from inside glass
+    // of index η the white sky has radiance η² — exactly, on every path
+    // (reflections inside carry 1, the way out (η_o/η_i)² = η²). A camera
+    // outside cannot tell η² from any other symmetric scaling; this can.
+    // The camera is near the centre, so every ray meets the surface at
+    // sin θ ≤ 0.23 < 1/η: none is trapped by total internal reflection.
+    for ior in [1.5f32, 2.4] {
+        let scene = json!({
+            "camera": {"type": "perspective", "from": [0.1, -0.2, 0.05], "to": [0, 1, 0], "up": [0, 0, 1], "fov": 90, "resolution": [16, 16]},
+            "materials": {"glass": {"type": "dielectric", "ior": ior}},
+            "shapes": [{"type": "sphere", "material": "glass", "center": [0, 0, 0], "radius": 1}],
+            "lights": [{"type": "environment", "radiance": 1}]
+        });
+        for st in Strategy::ALL {
+            let (s, p) = render_json(
+                &scene,
+                &settings(st, SamplerKind::Independent, 4, 1000, None),
+            );
+            assert_eq!(p.nan_samples, 0);
+            assert_all(
+                &format!("inside glass {ior} {st:?}"),
+                &s,
+                ior * ior,
+                1e-4 * ior * ior,
+            );
+        }
+    }
+}
+
+#[test]
+fn glass_stays_white_at_every_scale() {
+    // Refracted rays start on the far side of the surface past its error
+    // bound (spawn_origin), at any scale and far from the origin: a ray
+    // spawned on the wrong side would re-hit the surface or skip the
+    // sphere, and a pixel would stop being exactly 1.
+    for (scale, offset) in [(1e-4f64, 0.0f64), (1e5, 0.0), (1.0, 1e4)] {
+        let c = [offset, offset, 0.0];
+        let scene = json!({
+            "camera": {"type": "perspective", "from": [offset, offset - 4.0 * scale, 0.3 * scale], "to": c, "up": [0, 0, 1], "fov": 45, "resolution": [16, 16]},
+            "materials": {"glass": {"type": "dielectric", "ior": 1.5}},
+            "shapes": [{"type": "sphere", "material": "glass", "center": c, "radius": scale}],
+            "lights": [{"type": "environment", "radiance": 1}]
+        });
+        for st in [Strategy::Bsdf, Strategy::Mis] {
+            let (s, p) = render_json(&scene, &settings(st, SamplerKind::Sobol, 4, 1000, None));
+            assert_eq!(p.nan_samples, 0);
+            assert_all(
+                &format!("glass at scale {scale}, offset {offset} {st:?}"),
+                &s,
+                1.0,
+                1e-4,
+            );
+        }
+    }
+}
+
 /// ∫ Le·f(wo, wi)·cos θi dω over a disk light of radius `r` at height `h`
 /// over the origin, facing down, for the receiver's BSDF `m` (normal +z):
 /// the midpoint rule on a polar grid of the disk in area measure,
