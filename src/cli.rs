@@ -119,7 +119,7 @@ pub fn read_scene(arg: &str) -> anyhow::Result<(String, String)> {
 }
 
 /// The build limits for the scene `arg` names: a scene file reads its
-/// glTF files from its own folder; a bundled scene has none.
+/// glTF files from its own folder; a bundled scene the bundled files.
 pub fn scene_limits(arg: &str) -> crate::scene::BuildLimits {
     let path = std::path::Path::new(arg);
     if path.is_file() {
@@ -129,7 +129,7 @@ pub fn scene_limits(arg: &str) -> crate::scene::BuildLimits {
             .unwrap_or(std::path::Path::new("."));
         crate::scene::BuildLimits::with_assets(dir)
     } else {
-        crate::scene::BuildLimits::default()
+        crate::scene::BuildLimits::bundled()
     }
 }
 

@@ -442,3 +442,30 @@ fn a_scene_without_textures_keeps_no_uvs() {
         s.triangle_count()
     );
 }
+
+#[test]
+fn the_bundled_showcase_brings_glass_metal_and_a_texture_from_its_gltf() {
+    // scenes/showcase.json by name: its model is read from the files
+    // bundled in the binary. Glass comes from KHR_materials_transmission +
+    // KHR_materials_ior, metal from metallic 1.
+    let text = scene::bundled("showcase").unwrap();
+    let desc = scene::parse_str(text).unwrap();
+    let built = scene::build(&desc, &BuildLimits::bundled()).unwrap();
+    assert_eq!(built.textures.len(), 1, "the checker floor");
+    let glass = built
+        .materials
+        .iter()
+        .filter(|m| matches!(m, Material::Dielectric { eta } if *eta == 1.5))
+        .count();
+    let metals = built
+        .materials
+        .iter()
+        .filter(|m| matches!(m, Material::Principled { metallic, .. } if *metallic == 1.0))
+        .count();
+    assert_eq!((glass, metals), (1, 2), "{:?}", built.materials);
+    // Without the bundled files a bundled scene's model cannot be found.
+    let Err(err) = scene::build(&desc, &BuildLimits::with_assets(data())) else {
+        panic!("the model is not in tests/data/gltf");
+    };
+    assert!(err.message.contains("showcase.glb"), "{err}");
+}

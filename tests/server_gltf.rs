@@ -183,3 +183,24 @@ async fn bad_uploads_and_bad_references_are_clear_4xx() {
     assert_eq!(list["total"], 0, "no refused job was queued");
     state.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bundled_scene_with_a_gltf_model_renders_without_uploads() {
+    // The showcase's model is bundled in the binary, not in the (empty)
+    // asset folder.
+    let (state, router) = start(config("gltf-bundled")).await;
+    let (s, job) = post_json(
+        &router,
+        &json!({"scene": "showcase", "settings": {"spp": 2, "resolution": [32, 20]}}),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{job}");
+    let id = job["id"].as_str().unwrap().to_string();
+    let done = wait_job(&router, &id, |v| {
+        v["status"] != "queued" && v["status"] != "running"
+    })
+    .await;
+    assert_eq!(done["status"], "completed", "{done}");
+    assert_eq!(done["progress"]["nan_samples"], 0);
+    state.shutdown().await;
+}

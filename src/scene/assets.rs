@@ -88,31 +88,47 @@ pub fn percent_decode(uri: &str) -> Result<String, AssetError> {
     String::from_utf8(out).map_err(|_| AssetError(format!("{uri:?} is not UTF-8 once decoded")))
 }
 
-/// The folder references are resolved in.
+/// Where references are resolved: a folder, or the files bundled in the
+/// binary with the bundled scenes (`scenes/models/`, see
+/// [`super::bundled_asset`]), so a bundled scene needs no files on disk.
 #[derive(Clone, Debug)]
 pub struct AssetRoot {
-    root: PathBuf,
+    /// None: the bundled files.
+    root: Option<PathBuf>,
 }
 
 impl AssetRoot {
     pub fn new(root: impl Into<PathBuf>) -> Self {
-        AssetRoot { root: root.into() }
+        AssetRoot {
+            root: Some(root.into()),
+        }
     }
 
-    pub fn path(&self) -> &Path {
-        &self.root
+    /// The files bundled with the bundled scenes.
+    pub fn bundled() -> Self {
+        AssetRoot { root: None }
+    }
+
+    /// The folder, unless these are the bundled files.
+    pub fn path(&self) -> Option<&Path> {
+        self.root.as_deref()
     }
 
     /// The file `rel` names, checked to lie inside the folder. `rel` is
     /// relative to the folder; `what` says what refers to it, for errors.
     pub fn resolve(&self, rel: &str) -> Result<PathBuf, AssetError> {
         let parts = check_relative(rel)?;
-        let mut p = self.root.clone();
+        let Some(root) = &self.root else {
+            return Err(AssetError(format!(
+                "{rel:?} is a bundled file, not one on disk"
+            )));
+        };
+        let mut p = root.clone();
         p.extend(parts);
-        let canon_root = self.root.canonicalize().map_err(|e| {
+        let canon_root = root.canonicalize().map_err(|e| {
             AssetError(format!(
                 "the asset folder {} cannot be opened: {e}",
-                self.root.display()
+                root.display()
             ))
         })?;
         let canon = p
@@ -131,6 +147,21 @@ impl AssetRoot {
 
     /// Reads the file `rel` names, at most `max_bytes` of it.
     pub fn read(&self, rel: &str, max_bytes: u64) -> Result<Vec<u8>, AssetError> {
+        if self.root.is_none() {
+            let key = check_relative(rel)?.join("/");
+            return super::bundled_asset(&key)
+                .map(<[u8]>::to_vec)
+                .ok_or_else(|| {
+                    AssetError(format!(
+                        "{rel:?}: a bundled scene can only use the bundled files ({})",
+                        super::BUNDLED_ASSETS
+                            .iter()
+                            .map(|(n, _)| *n)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ))
+                });
+        }
         let p = self.resolve(rel)?;
         let len = std::fs::metadata(&p)
             .map_err(|e| AssetError(format!("{rel:?} cannot be read: {}", io_reason(&e))))?

@@ -41,6 +41,27 @@ impl BuildLimits {
             ..BuildLimits::default()
         }
     }
+
+    /// The default limits, with files read from the bundled ones.
+    pub fn bundled() -> Self {
+        BuildLimits {
+            asset_root: Some(AssetRoot::bundled()),
+            ..BuildLimits::default()
+        }
+    }
+
+    /// These limits for the scene a request names: a bundled scene (by
+    /// name) reads the bundled files, any other the asset folder.
+    pub fn for_scene(&self, scene: &serde_json::Value) -> Self {
+        if scene.is_string() {
+            BuildLimits {
+                asset_root: Some(AssetRoot::bundled()),
+                ..self.clone()
+            }
+        } else {
+            self.clone()
+        }
+    }
 }
 
 fn v3(v: DVec3) -> Vec3 {

@@ -6,9 +6,31 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cornell-box", include_str!("../../scenes/cornell-box.json")),
     ("furnace", include_str!("../../scenes/furnace.json")),
     ("materials", include_str!("../../scenes/materials.json")),
+    ("showcase", include_str!("../../scenes/showcase.json")),
     ("small-light", include_str!("../../scenes/small-light.json")),
     ("spheres", include_str!("../../scenes/spheres.json")),
 ];
+
+/// (path, bytes) of the files the bundled scenes use, by their path
+/// relative to `scenes/`.
+pub const BUNDLED_ASSETS: &[(&str, &[u8])] = &[
+    (
+        "models/still-life.glb",
+        include_bytes!("../../scenes/models/still-life.glb"),
+    ),
+    (
+        "models/showcase.glb",
+        include_bytes!("../../scenes/models/showcase.glb"),
+    ),
+];
+
+/// A bundled file by its path relative to `scenes/`.
+pub fn bundled_asset(path: &str) -> Option<&'static [u8]> {
+    BUNDLED_ASSETS
+        .iter()
+        .find(|(p, _)| *p == path)
+        .map(|(_, b)| *b)
+}
 
 /// A reference image shipped with a bundled scene, for measuring the true
 /// error of renders of it (`radiant compare --reference`, a job's
@@ -52,7 +74,7 @@ mod tests {
     fn every_bundled_scene_parses_and_builds() {
         for (name, text) in super::BUNDLED {
             let desc = crate::scene::parse_str(text).unwrap_or_else(|e| panic!("{name}: {e}"));
-            crate::scene::build(&desc, &Default::default())
+            crate::scene::build(&desc, &crate::scene::BuildLimits::bundled())
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }

@@ -13,9 +13,12 @@
 //! - Primitives may be indexed or not, in triangle, strip or fan mode
 //!   (points and lines have no area and are skipped), with optional normals
 //!   and texture coordinates.
-//! - A material's base colour (factor × texture) is the albedo; emissive
-//!   factor × `KHR_materials_emissive_strength` makes the primitive an area
-//!   light. [`material`] is the one place a glTF material becomes ours.
+//! - A metallic-roughness material becomes `principled` (base colour factor
+//!   × texture, metallic, roughness, `doubleSided`); one with
+//!   `KHR_materials_transmission` becomes smooth glass (`dielectric`, of
+//!   `KHR_materials_ior`'s index, 1.5 by default). Emissive factor ×
+//!   `KHR_materials_emissive_strength` makes the primitive an area light.
+//!   [`material`] is the one place a glTF material becomes ours.
 //! - URIs of buffers and images are either `data:` URIs or paths relative to
 //!   the file, inside the asset folder (see [`super::assets`]).
 //! - A file whose `extensionsRequired` names anything not in [`SUPPORTED`]
@@ -29,7 +32,11 @@ use base64::Engine;
 use glam::{DMat3, DMat4, DVec3, Vec2, Vec3};
 
 /// Extensions a file may require.
-pub const SUPPORTED: &[&str] = &["KHR_materials_emissive_strength"];
+pub const SUPPORTED: &[&str] = &[
+    "KHR_materials_emissive_strength",
+    "KHR_materials_transmission",
+    "KHR_materials_ior",
+];
 
 /// Largest file (the .gltf/.glb itself, and each buffer or image).
 pub const MAX_FILE_BYTES: u64 = 1 << 30;
@@ -65,6 +72,10 @@ pub struct GltfMaterial {
     pub emission: [f32; 3],
     /// glTF's `doubleSided`: the back reflects too.
     pub double_sided: bool,
+    /// `KHR_materials_transmission`'s factor (0: opaque).
+    pub transmission: f32,
+    /// `KHR_materials_ior` (1.5 without it).
+    pub ior: f32,
 }
 
 impl Default for GltfMaterial {
@@ -78,6 +89,8 @@ impl Default for GltfMaterial {
             roughness: 1.0,
             emission: [0.0; 3],
             double_sided: false,
+            transmission: 0.0,
+            ior: 1.5,
         }
     }
 }
@@ -88,7 +101,13 @@ impl Default for GltfMaterial {
 /// [`crate::render::scene::Scene::material_at`]), metallic, and α =
 /// roughness² (at least [`ALPHA_MIN`]). A surface reflects on its back too
 /// when it is `doubleSided`; otherwise its back is black.
+///
+/// Transmission makes smooth glass whatever its factor: a partly
+/// transmitting (or rough) glTF glass is rendered as clear, smooth glass.
 pub fn material(m: &GltfMaterial) -> Material {
+    if m.transmission > 0.0 {
+        return Material::Dielectric { eta: m.ior };
+    }
     Material::Principled {
         base_color: Vec3::from(m.base_color),
         metallic: m.metallic,
@@ -353,6 +372,13 @@ impl Reader<'_> {
             roughness: unit(pbr.roughness_factor()),
             emission: m.emissive_factor().map(|e| nonneg(e) * nonneg(strength)),
             double_sided: m.double_sided(),
+            transmission: m
+                .transmission()
+                .map_or(0.0, |t| unit(t.transmission_factor())),
+            ior: m
+                .ior()
+                .filter(|i| i.is_finite() && *i >= 1.0)
+                .unwrap_or(1.5),
         }
     }
 

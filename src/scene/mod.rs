@@ -25,7 +25,10 @@ mod transform;
 
 pub use assets::AssetRoot;
 pub use build::{build, check_files, triangle_count, BuildLimits};
-pub use bundled::{bundled, bundled_reference, BundledReference, BUNDLED, REFERENCES};
+pub use bundled::{
+    bundled, bundled_asset, bundled_reference, BundledReference, BUNDLED, BUNDLED_ASSETS,
+    REFERENCES,
+};
 pub use desc::*;
 
 /// Why a scene was rejected, and where.

@@ -204,7 +204,7 @@ async fn run_job(state: &AppState, job: Claimed) {
         last_point_s: 0.0,
     };
     let pool = state.pool.clone();
-    let limits: BuildLimits = state.config.build_limits();
+    let limits: BuildLimits = state.config.build_limits().for_scene(&job.scene);
     let pass_seconds = state.config.frame_interval.as_secs_f64().clamp(0.02, 0.25);
     let scene_value = job.scene;
     let settings = job.settings;

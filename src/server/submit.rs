@@ -148,7 +148,8 @@ pub fn validate_value(
     // Files the scene names are read now, so a missing or refused file, an
     // unsupported extension or too many triangles is the client's 4xx, not
     // a failed job later.
-    scene::check_files(&desc, build).map_err(|e| scene_error(e.under("/scene")))?;
+    scene::check_files(&desc, &build.for_scene(&req.scene))
+        .map_err(|e| scene_error(e.under("/scene")))?;
     Ok(Valid {
         scene_name: req.scene.as_str().map(str::to_string),
         scene: req.scene,

@@ -12,8 +12,8 @@ the scene graph, which texel lies where) are computed here, by trimesh and
 numpy, and written to *.expected.json, so the renderer is checked against an
 independent reading of the file, not against itself.
 
-The sample model for the showcase (scenes/models/still-life.glb) is made here
-too.
+The sample models (scenes/models/still-life.glb, and showcase.glb for the
+bundled scenes/showcase.json) are made here too.
 """
 
 import io
@@ -272,6 +272,66 @@ def still_life():
     return glb_bytes(scene)
 
 
+def showcase():
+    # The bundled showcase's model (scenes/showcase.json): a checker floor, a
+    # glass sphere (KHR_materials_transmission + KHR_materials_ior, added by
+    # pygltflib), a gold torus, a polished steel box and a rough red capsule.
+    scene = trimesh.Scene()
+    checker = np.zeros((64, 64, 3), dtype=np.uint8)
+    for i in range(64):
+        for j in range(64):
+            checker[i, j] = [225, 222, 212] if (i // 8 + j // 8) % 2 == 0 else [52, 66, 96]
+    floor_v, floor_f = quad()
+    floor_v = floor_v[:, [0, 2, 1]] * [4, 1, 4]
+    floor_f = floor_f[:, ::-1]
+    uv = np.stack([(floor_v[:, 0] + 4) / 8 * 5, (floor_v[:, 2] + 4) / 8 * 5], axis=1)
+    floor = trimesh.Trimesh(
+        floor_v,
+        floor_f,
+        visual=trimesh.visual.TextureVisuals(
+            uv=uv,
+            material=trimesh.visual.material.PBRMaterial(
+                name="checker", baseColorTexture=Image.fromarray(checker, "RGB"), metallicFactor=0.0, roughnessFactor=0.7
+            ),
+        ),
+        process=False,
+    )
+    scene.add_geometry(floor, node_name="floor")
+    objects = [
+        ("glass", trimesh.creation.icosphere(subdivisions=5, radius=0.62), [0.0, 0.62, 0.2], [1, 1, 1, 1], 0.0, 0.0, False),
+        ("gold", trimesh.creation.torus(major_radius=0.5, minor_radius=0.17, major_sections=96, minor_sections=48),
+         [-1.45, 0.17, -0.3], [1.0, 0.78, 0.34, 1], 1.0, 0.25, False),
+        ("steel", trimesh.creation.box(extents=[0.8, 0.8, 0.8]), [1.5, 0.4, -0.9], [0.78, 0.78, 0.8, 1], 1.0, 0.22, True),
+        ("red", trimesh.creation.capsule(height=0.7, radius=0.3, count=[48, 48]), [1.1, 0.3, 1.0], [0.75, 0.12, 0.1, 1], 0.0, 0.45, False),
+    ]
+    for name, m, place, colour, metallic, rough, flat in objects:
+        if name == "gold":
+            m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+        if name == "red":
+            m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 0, 1]))
+        if flat:
+            m.unmerge_vertices()
+        m.visual = trimesh.visual.TextureVisuals(
+            material=trimesh.visual.material.PBRMaterial(
+                name=name, baseColorFactor=colour, metallicFactor=metallic, roughnessFactor=rough
+            )
+        )
+        t = trimesh.transformations.rotation_matrix(0.5 if name == "steel" else 0.0, [0, 1, 0])
+        t[:3, 3] = place
+        scene.add_geometry(m, node_name=name, transform=t)
+
+    def add_glass(g):
+        for mat in g.materials:
+            if mat.name == "glass":
+                mat.extensions = {
+                    "KHR_materials_transmission": {"transmissionFactor": 1.0},
+                    "KHR_materials_ior": {"ior": 1.5},
+                }
+        g.extensionsUsed = sorted(set((g.extensionsUsed or []) + ["KHR_materials_transmission", "KHR_materials_ior"]))
+
+    return edit_glb(glb_bytes(scene), add_glass)
+
+
 def main():
     out = {}
     data, exp = textured()
@@ -294,6 +354,8 @@ def main():
     os.makedirs(models, exist_ok=True)
     with open(os.path.join(models, "still-life.glb"), "wb") as fh:
         fh.write(still_life())
+    with open(os.path.join(models, "showcase.glb"), "wb") as fh:
+        fh.write(showcase())
 
 
 if __name__ == "__main__":
