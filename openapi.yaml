@@ -11,14 +11,28 @@ info:
     Every error is `{"error": {"code", "message", "path"}}`: `path` is the
     JSON pointer of the bad value when there is one. 4xx statuses are the
     client's mistakes, 5xx the server's.
+
+    Access tokens are off on the default loopback address and on when the
+    server listens on any other (`radiant serve --auth`, `--token`). Then
+    every route but `/healthz`, `/openapi.yaml` and the dashboard's files
+    needs `Authorization: Bearer TOKEN`, except that a job's read routes
+    (and `/v1/events`) also take a read-only share token in `?token=`,
+    minted by `POST /v1/jobs/{id}/share` (`POST /v1/events/share`), for
+    `<img src>` and `EventSource`, which cannot send headers. A missing,
+    wrong or expired token, or a share token of another job, is 401
+    `unauthorized` with `WWW-Authenticate`; a share token used to write is
+    403 `forbidden`.
   license:
     name: MIT OR Apache-2.0
 servers:
   - url: http://127.0.0.1:8080
+security:
+  - bearer: []
 tags:
   - name: jobs
   - name: streams
   - name: service
+  - name: embedding
 paths:
   /v1/jobs:
     post:
@@ -41,6 +55,7 @@ paths:
                   scene: cornell-box
                   settings: {spp: 64, resolution: [256, 256]}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '201':
           description: The job, queued.
           headers:
@@ -75,6 +90,7 @@ paths:
           required: false
           schema: {type: integer, minimum: 0, default: 0}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: A page of jobs.
           content:
@@ -89,7 +105,9 @@ paths:
       tags: [jobs]
       operationId: getJob
       summary: A job's status, progress, error estimate and warnings
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The job.
           content:
@@ -106,6 +124,8 @@ paths:
         stopped, and its last frame stays readable. Canceling a canceled job
         is a no-op; a completed or failed job cannot be canceled (409).
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '200':
           description: The job, canceled.
           content:
@@ -121,7 +141,9 @@ paths:
       tags: [jobs]
       operationId: getImagePng
       summary: The latest frame, tone-mapped to 8-bit sRGB
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: PNG image.
           headers:
@@ -139,7 +161,9 @@ paths:
       tags: [jobs]
       operationId: getImageExr
       summary: The latest frame, linear float32 OpenEXR
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: EXR image.
           content:
@@ -165,7 +189,9 @@ paths:
           in: query
           required: false
           schema: {type: string, enum: [png, exr], default: png}
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The stream (boundary `radiant-frame`).
           content:
@@ -186,7 +212,9 @@ paths:
         `progress` (a ProgressEvent after each pass of samples), `frame` (a
         FrameEvent for each new frame). The last event is the `status` of
         the finished job; then the stream ends.
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The event stream.
           content:
@@ -200,6 +228,7 @@ paths:
       operationId: listScenes
       summary: The bundled scenes (usable by name as a job's scene)
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The scenes.
           content:
@@ -210,6 +239,7 @@ paths:
       tags: [service]
       operationId: health
       summary: Liveness
+      security: []
       responses:
         '200':
           description: Serving.
@@ -233,6 +263,7 @@ paths:
         `radiant_frames_served_total`, `radiant_jobs_submitted_total`,
         `radiant_jobs_rejected_total`.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Prometheus text format 0.0.4.
           content:
@@ -244,13 +275,132 @@ paths:
       tags: [service]
       operationId: openapi
       summary: This document
+      security: []
       responses:
         '200':
           description: OpenAPI 3.1 YAML.
           content:
             application/yaml:
               schema: {type: string}
+  /v1/events:
+    get:
+      tags: [streams, embedding]
+      operationId: streamAllEvents
+      summary: Server-Sent Events of every job, over one connection
+      description: |
+        For dashboards: a browser opens at most six connections per host over
+        HTTP/1.1, so one stream follows every job. First a `snapshot` event
+        (a Snapshot: the unfinished jobs), then `status` (the whole Job, on
+        each job's submission and change of state) and `progress` (a
+        ProgressEvent, at most every 100 ms per job) for every job. A client
+        too slow to keep up gets `lagged` (`{"missed": N}`) and should fetch
+        `GET /v1/jobs` again. The stream stays open until the client leaves
+        or the server stops.
+      security: [{bearer: []}, {shareToken: []}]
+      responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '200':
+          description: 'The event stream (sent with `X-Accel-Buffering: no`).'
+          content:
+            text/event-stream:
+              schema: {type: string}
+  /v1/events/share:
+    post:
+      tags: [embedding]
+      operationId: shareEvents
+      summary: A read-only, expiring URL of GET /v1/events
+      description: For `EventSource`, which cannot send an Authorization header.
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/ShareRequest'}
+      responses:
+        '200':
+          description: The share URL.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/EventsShare'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+  /v1/jobs/{id}/share:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    post:
+      tags: [embedding]
+      operationId: shareJob
+      summary: Read-only, expiring URLs of one job's images and streams
+      description: |
+        The token (HMAC-SHA256 over the job id, the scope `read` and the
+        expiry, keyed from the server's access token) opens every GET under
+        `/v1/jobs/{id}` and nothing else: not another job, not a write. The
+        URLs are relative to the server. Tokens stay valid across restarts
+        with the same access token; changing the token revokes them all.
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/ShareRequest'}
+      responses:
+        '200':
+          description: The share URLs.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/JobShare'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+  /:
+    get:
+      tags: [embedding]
+      operationId: dashboard
+      summary: The dashboard (HTML)
+      security: []
+      responses:
+        '200':
+          description: The page; its script and style are /dashboard.js and /dashboard.css.
+          content:
+            text/html:
+              schema: {type: string}
+  /dashboard.js:
+    get:
+      tags: [embedding]
+      operationId: dashboardScript
+      summary: The dashboard's script
+      security: []
+      responses:
+        '200':
+          description: JavaScript.
+          content:
+            text/javascript:
+              schema: {type: string}
+  /dashboard.css:
+    get:
+      tags: [embedding]
+      operationId: dashboardStyle
+      summary: The dashboard's style sheet
+      security: []
+      responses:
+        '200':
+          description: CSS.
+          content:
+            text/css:
+              schema: {type: string}
 components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: The server's access token (`--token`, `RADIANT_TOKEN`, or printed once on start when generated).
+    shareToken:
+      type: apiKey
+      in: query
+      name: token
+      description: A read-only share token from POST /v1/jobs/{id}/share or POST /v1/events/share.
   parameters:
     JobId:
       name: id
@@ -261,6 +411,24 @@ components:
   responses:
     BadRequest:
       description: 'Unreadable request: malformed JSON (`malformed_json`), a bad query (`invalid_query`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Unauthorized:
+      description: 'No token, a wrong or expired one, or a share token of another job or route (`unauthorized`).'
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="radiant"`, with `error="invalid_token"` for a token that was refused.'
+          schema: {type: string}
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Forbidden:
+      description: 'A read-only share token used for a write (`forbidden`).'
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="radiant", error="insufficient_scope"`.'
+          schema: {type: string}
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -509,3 +677,45 @@ components:
       properties:
         status: {type: string, enum: [ok, stopping]}
         version: {type: string}
+    ShareRequest:
+      type: object
+      additionalProperties: false
+      properties:
+        ttl_s: {type: integer, minimum: 1, maximum: 604800, default: 3600, description: Seconds until the token expires.}
+    JobShare:
+      type: object
+      additionalProperties: false
+      required: [token, scope, expires_at, expires_in_s, urls]
+      properties:
+        token: {type: string, description: 'v1.{job id}.read.{expiry, Unix seconds}.{HMAC, hex}'}
+        scope: {type: string, enum: [read]}
+        expires_at: {type: string, format: date-time}
+        expires_in_s: {type: integer, minimum: 1}
+        urls:
+          type: object
+          additionalProperties: false
+          required: [job, image_png, image_exr, frames, events, report, report_svg]
+          properties:
+            job: {type: string}
+            image_png: {type: string}
+            image_exr: {type: string}
+            frames: {type: string}
+            events: {type: string}
+            report: {type: string}
+            report_svg: {type: string}
+    EventsShare:
+      type: object
+      additionalProperties: false
+      required: [token, scope, expires_at, expires_in_s, url]
+      properties:
+        token: {type: string}
+        scope: {type: string, enum: [read]}
+        expires_at: {type: string, format: date-time}
+        expires_in_s: {type: integer, minimum: 1}
+        url: {type: string, description: /v1/events with the token.}
+    Snapshot:
+      type: object
+      additionalProperties: false
+      required: [jobs]
+      properties:
+        jobs: {type: array, items: {$ref: '#/components/schemas/Job'}}

@@ -22,6 +22,9 @@ enum Command {
     /// Compare strategies × samplers on one scene by efficiency against a
     /// reference: table, CSV, Markdown and an error-against-time plot.
     Compare(radiant::report::comparison::CompareArgs),
+    /// Ask a running server's /healthz; exit 0 when it is healthy (for a
+    /// container HEALTHCHECK).
+    Healthcheck(radiant::server::HealthcheckArgs),
 }
 
 fn main() {
@@ -30,6 +33,7 @@ fn main() {
         Command::Serve(args) => radiant::server::run(args),
         Command::Render(args) => radiant::cli::render_command(args),
         Command::Compare(args) => radiant::report::comparison::compare_command(args),
+        Command::Healthcheck(args) => radiant::server::healthcheck(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

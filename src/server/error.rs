@@ -10,6 +10,11 @@ use serde::Serialize;
 pub enum ApiError {
     /// 400: the request cannot be read (malformed JSON, bad query).
     BadRequest { code: &'static str, message: String },
+    /// 401: no token, or a wrong or expired one; `challenge` is the
+    /// `WWW-Authenticate` header.
+    Unauthorized { message: String, challenge: String },
+    /// 403: a valid share token used for more than reading.
+    Forbidden { message: String, challenge: String },
     /// 404: no such route, job or image.
     NotFound { code: &'static str, message: String },
     /// 405: the route exists, the method does not.
@@ -70,6 +75,8 @@ impl ApiError {
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::BadRequest { .. } => StatusCode::BAD_REQUEST,
+            ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden { .. } => StatusCode::FORBIDDEN,
             ApiError::NotFound { .. } => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
             ApiError::Conflict { .. } => StatusCode::CONFLICT,
@@ -90,6 +97,8 @@ impl IntoResponse for ApiError {
             ApiError::BadRequest { code, message }
             | ApiError::NotFound { code, message }
             | ApiError::Conflict { code, message } => (code, message, None),
+            ApiError::Unauthorized { message, .. } => ("unauthorized", message, None),
+            ApiError::Forbidden { message, .. } => ("forbidden", message, None),
             ApiError::MethodNotAllowed { message } => ("method_not_allowed", message, None),
             ApiError::PayloadTooLarge { message } => ("payload_too_large", message, None),
             ApiError::UnsupportedMediaType { message } => ("unsupported_media_type", message, None),
@@ -120,6 +129,13 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/json"),
         );
+        if let ApiError::Unauthorized { challenge, .. } | ApiError::Forbidden { challenge, .. } =
+            &self
+        {
+            if let Ok(v) = HeaderValue::from_str(challenge) {
+                resp.headers_mut().insert(header::WWW_AUTHENTICATE, v);
+            }
+        }
         if matches!(self, ApiError::QueueFull { .. }) {
             resp.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from_static("5"));

@@ -10,14 +10,21 @@
 //! Rendering, scene parsing and image encoding never run on the async
 //! threads: they run on blocking threads inside one shared rayon pool.
 
+pub mod auth;
+pub mod cors;
+mod dashboard;
 mod error;
+mod hub;
 mod jobs;
 mod metrics;
 mod model;
 mod routes;
 mod store;
+mod probe;
 mod streams;
 mod submit;
+
+pub use probe::{healthcheck, HealthcheckArgs};
 
 pub use error::ApiError;
 pub use model::{JobView, Status};
@@ -39,10 +46,10 @@ use uuid::Uuid;
 pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free port; the address is
     /// printed on stdout).
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[arg(long, default_value = "127.0.0.1:8080", env = "RADIANT_ADDR")]
     pub addr: String,
     /// Where jobs and images are stored.
-    #[arg(long, default_value = "data")]
+    #[arg(long, default_value = "data", env = "RADIANT_DATA_DIR")]
     pub data_dir: PathBuf,
     /// Jobs rendered at once (they share the worker threads).
     #[arg(long, default_value_t = 1)]
@@ -74,6 +81,22 @@ pub struct ServeArgs {
     /// Most jobs waiting in the queue; more are refused with 429.
     #[arg(long, default_value_t = Limits::default().max_queue)]
     pub max_queue: usize,
+    /// An origin whose pages may call the API from a browser (CORS), like
+    /// https://dash.example.com; repeatable; `*` allows any. Default: none.
+    #[arg(long = "cors-origin", value_name = "ORIGIN", env = "RADIANT_CORS_ORIGINS", value_delimiter = ',')]
+    pub cors_origins: Vec<String>,
+    /// When requests need an access token: `auto` is on when a token is
+    /// configured or the address is not a loopback one.
+    #[arg(long, value_enum, default_value = "auto", env = "RADIANT_AUTH")]
+    pub auth: auth::AuthMode,
+    /// The access token (clients send `Authorization: Bearer TOKEN`; at
+    /// least 16 characters). When tokens are on and none is given, one is
+    /// generated and printed once on stdout.
+    #[arg(long, env = "RADIANT_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Read the access token from this file (e.g. a Docker secret).
+    #[arg(long, env = "RADIANT_TOKEN_FILE", conflicts_with = "token")]
+    pub token_file: Option<PathBuf>,
 }
 
 /// What a request may ask for.
@@ -113,6 +136,10 @@ pub struct Config {
     pub threads: Option<usize>,
     pub frame_interval: Duration,
     pub limits: Limits,
+    /// The access token; None: no tokens (every route open).
+    pub token: Option<String>,
+    /// Origins allowed to call the API from a browser (`*` for any).
+    pub cors_origins: Vec<String>,
 }
 
 impl Config {
@@ -123,6 +150,8 @@ impl Config {
             threads: None,
             frame_interval: Duration::from_millis(500),
             limits: Limits::default(),
+            token: None,
+            cors_origins: Vec::new(),
         }
     }
 }
@@ -143,6 +172,9 @@ impl From<&ServeArgs> for Config {
                 max_triangles: a.max_triangles,
                 max_queue: a.max_queue,
             },
+            // Resolved by `serve` (it may generate one).
+            token: a.token.clone(),
+            cors_origins: a.cors_origins.clone(),
         }
     }
 }
@@ -160,6 +192,10 @@ pub struct Inner {
     metrics: metrics::Metrics,
     workers: Mutex<Vec<tokio::task::JoinHandle<()>>>,
     scenes: serde_json::Value,
+    auth: auth::Auth,
+    cors: cors::Policy,
+    /// Every live job's changes, for `GET /v1/events`.
+    hub: tokio::sync::broadcast::Sender<hub::Note>,
 }
 
 /// A handle on the running server.
@@ -176,6 +212,16 @@ impl std::ops::Deref for AppState {
 /// Opens the store in `config.data_dir`, requeues jobs left running, and
 /// starts the workers on the current tokio runtime.
 pub async fn start(config: Config) -> anyhow::Result<AppState> {
+    if let Some(t) = &config.token {
+        if t.chars().count() < auth::MIN_TOKEN_LEN || t.trim() != t {
+            anyhow::bail!(
+                "the access token must be at least {} characters, without surrounding spaces",
+                auth::MIN_TOKEN_LEN
+            );
+        }
+    }
+    let auth = auth::Auth::new(config.token.as_deref())?;
+    let cors = cors::Policy::parse(&config.cors_origins)?;
     let store = store::Store::open(&config.data_dir).await?;
     let requeued = store.recover().await.context("cannot recover jobs")?;
     if requeued > 0 {
@@ -201,6 +247,9 @@ pub async fn start(config: Config) -> anyhow::Result<AppState> {
         metrics: metrics::Metrics::default(),
         workers: Mutex::new(Vec::new()),
         scenes,
+        auth,
+        cors,
+        hub: tokio::sync::broadcast::Sender::new(hub::CAPACITY),
     });
     let state = AppState(inner);
     // Queued jobs get their live entry so streams can follow them.
@@ -225,6 +274,7 @@ impl AppState {
     }
 
     fn insert_live(&self, live: Arc<jobs::Live>) {
+        hub::follow(self.hub.clone(), &live);
         self.live
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -251,6 +301,17 @@ impl AppState {
         let live = jobs::Live::new(view);
         self.insert_live(live.clone());
         Ok(live)
+    }
+
+    /// Whether requests need an access token.
+    pub fn auth_is_on(&self) -> bool {
+        self.auth.is_on()
+    }
+
+    /// A read-only share token for `resource`, valid until `expires` (Unix
+    /// seconds): what `POST /v1/jobs/{id}/share` hands out.
+    pub fn share_token(&self, resource: auth::Resource, expires: u64) -> String {
+        self.auth.sign(resource, expires)
     }
 
     /// True once shutdown has begun.
@@ -328,6 +389,43 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     runtime.block_on(serve(args))
 }
 
+/// Settles the access token of `serve`: from --token, --token-file or
+/// generated (returned, to be printed once), or none when tokens are off.
+fn resolve_token(
+    args: &ServeArgs,
+    addr: &SocketAddr,
+    config: &mut Config,
+) -> anyhow::Result<Option<String>> {
+    let configured = match &args.token_file {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read the token file {}", p.display()))?;
+            Some(text.trim().to_string())
+        }
+        None => args.token.clone(),
+    };
+    let on = match args.auth {
+        auth::AuthMode::On => true,
+        auth::AuthMode::Off => false,
+        auth::AuthMode::Auto => configured.is_some() || !addr.ip().is_loopback(),
+    };
+    if !on {
+        config.token = None;
+        return Ok(None);
+    }
+    match configured {
+        Some(t) => {
+            config.token = Some(t);
+            Ok(None)
+        }
+        None => {
+            let t = auth::generate_token()?;
+            config.token = Some(t.clone());
+            Ok(Some(t))
+        }
+    }
+}
+
 async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let addr: SocketAddr = args.addr.parse().with_context(|| {
         format!(
@@ -335,7 +433,9 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
             args.addr
         )
     })?;
-    let state = start(Config::from(&args)).await?;
+    let mut config = Config::from(&args);
+    let generated = resolve_token(&args, &addr, &mut config)?;
+    let state = start(config).await?;
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .with_context(|| format!("cannot listen on {addr}"))?;
@@ -345,7 +445,18 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         use std::io::Write;
         let mut out = std::io::stdout();
         let _ = writeln!(out, "radiant: listening on http://{local}");
+        if let Some(t) = &generated {
+            let _ = writeln!(
+                out,
+                "radiant: access token (generated for this run; clients send \"Authorization: Bearer TOKEN\"): {t}"
+            );
+        }
         let _ = out.flush();
+    }
+    if state.auth_is_on() {
+        tracing::info!("access tokens are on");
+    } else if !addr.ip().is_loopback() {
+        tracing::warn!(%addr, "access tokens are off (--auth off) on a non-loopback address: anyone who can reach it can submit and cancel jobs");
     }
     let s2 = state.clone();
     let server = axum::serve(listener, app(state.clone())).with_graceful_shutdown(async move {

@@ -5,13 +5,13 @@ use super::error::ApiError;
 use super::jobs::{exr_of, Live};
 use super::model::{now_ms, JobView, ProgressView, Status};
 use super::store::NewJob;
-use super::{streams, submit, AppState};
+use super::{auth, dashboard, hub, streams, submit, AppState};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::{BytesRejection, QueryRejection};
 use axum::extract::{DefaultBodyLimit, Path, Query, State};
 use axum::http::{header, HeaderMap, HeaderValue, Method, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::Deserialize;
 use std::sync::atomic::Ordering;
@@ -34,6 +34,13 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/healthz"),
     ("GET", "/metrics"),
     ("GET", "/openapi.yaml"),
+    // Embedding: the dashboard, one stream of every job, share URLs.
+    ("GET", "/"),
+    ("GET", "/dashboard.js"),
+    ("GET", "/dashboard.css"),
+    ("GET", "/v1/events"),
+    ("POST", "/v1/events/share"),
+    ("POST", "/v1/jobs/{id}/share"),
 ];
 
 pub const OPENAPI: &str = include_str!("../../openapi.yaml");
@@ -52,9 +59,20 @@ pub fn app(state: AppState) -> Router {
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
         .route("/openapi.yaml", get(openapi))
+        .route("/v1/events", get(hub::events))
+        .route("/v1/events/share", post(auth::share_events))
+        .route("/v1/jobs/{id}/share", post(auth::share_job))
+        .merge(dashboard::router())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
+        // Tokens are checked inside CORS, so 401s carry CORS headers too and
+        // preflights (which carry no token) are answered first.
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::check,
+        ))
+        .layer(tower::util::option_layer(state.cors.layer()))
         // No compression layer: it would buffer the frame stream.
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
