@@ -37,7 +37,10 @@ fn refused(s: StatusCode, h: &HeaderMap, b: &[u8], status: StatusCode, what: &st
         .unwrap_or_else(|| panic!("{what}: no WWW-Authenticate"))
         .to_str()
         .unwrap();
-    assert!(challenge.starts_with("Bearer realm=\"radiant\""), "{what}: {challenge}");
+    assert!(
+        challenge.starts_with("Bearer realm=\"radiant\""),
+        "{what}: {challenge}"
+    );
     err
 }
 
@@ -62,7 +65,13 @@ async fn bearer_tokens_guard_every_route_but_health_and_the_dashboard() {
     assert!(state.auth_is_on());
 
     // Open without a token.
-    for uri in ["/healthz", "/openapi.yaml", "/", "/dashboard.js", "/dashboard.css"] {
+    for uri in [
+        "/healthz",
+        "/openapi.yaml",
+        "/",
+        "/dashboard.js",
+        "/dashboard.css",
+    ] {
         let (s, _) = get(&router, uri).await;
         assert_eq!(s, StatusCode::OK, "{uri} is open");
     }
@@ -85,7 +94,13 @@ async fn bearer_tokens_guard_every_route_but_health_and_the_dashboard() {
     ];
     for (m, uri) in &closed {
         let (s, h, b) = call(&router, req(m, uri).body(Body::empty()).unwrap()).await;
-        let err = refused(s, &h, &b, StatusCode::UNAUTHORIZED, &format!("{m} {uri} without a token"));
+        let err = refused(
+            s,
+            &h,
+            &b,
+            StatusCode::UNAUTHORIZED,
+            &format!("{m} {uri} without a token"),
+        );
         assert!(err["error"]["message"].as_str().unwrap().contains("Bearer"));
         assert_eq!(h[header::WWW_AUTHENTICATE], "Bearer realm=\"radiant\"");
     }
@@ -106,7 +121,10 @@ async fn bearer_tokens_guard_every_route_but_health_and_the_dashboard() {
         )
         .await;
         refused(s, &h, &b, StatusCode::UNAUTHORIZED, value);
-        assert!(h[header::WWW_AUTHENTICATE].to_str().unwrap().contains("error="));
+        assert!(h[header::WWW_AUTHENTICATE]
+            .to_str()
+            .unwrap()
+            .contains("error="));
     }
     // The right one opens everything; the scheme is case-insensitive.
     let (s, _, b) = call(
@@ -127,7 +145,11 @@ async fn bearer_tokens_guard_every_route_but_health_and_the_dashboard() {
     )
     .await;
     assert_eq!(s, StatusCode::OK);
-    let (s, _, _) = call(&router, bearer("GET", "/metrics").body(Body::empty()).unwrap()).await;
+    let (s, _, _) = call(
+        &router,
+        bearer("GET", "/metrics").body(Body::empty()).unwrap(),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK);
     state.shutdown().await;
 }
@@ -151,7 +173,13 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     let b = b["id"].as_str().unwrap().to_string();
     for id in [&a, &b] {
         for _ in 0..3000 {
-            let (_, _, v) = call(&router, bearer("GET", &format!("/v1/jobs/{id}")).body(Body::empty()).unwrap()).await;
+            let (_, _, v) = call(
+                &router,
+                bearer("GET", &format!("/v1/jobs/{id}"))
+                    .body(Body::empty())
+                    .unwrap(),
+            )
+            .await;
             let v: Value = serde_json::from_slice(&v).unwrap();
             if v["status"] == "completed" {
                 break;
@@ -170,24 +198,35 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
         let uri = sh["urls"][key].as_str().unwrap();
         assert!(uri.starts_with(&format!("/v1/jobs/{a}")), "{uri}");
         let (s, _, body) = call(&router, req("GET", uri).body(Body::empty()).unwrap()).await;
-        assert_eq!(s, StatusCode::OK, "{key} {uri}: {}", String::from_utf8_lossy(&body));
+        assert_eq!(
+            s,
+            StatusCode::OK,
+            "{key} {uri}: {}",
+            String::from_utf8_lossy(&body)
+        );
     }
     // The token is taken out of the query: other parameters still work and
     // still are checked.
     let (s, _, body) = call(
         &router,
-        req("GET", &format!("/v1/jobs/{a}/frames?format=exr&token={token}"))
-            .body(Body::empty())
-            .unwrap(),
+        req(
+            "GET",
+            &format!("/v1/jobs/{a}/frames?format=exr&token={token}"),
+        )
+        .body(Body::empty())
+        .unwrap(),
     )
     .await;
     assert_eq!(s, StatusCode::OK);
     assert!(body.windows(4).any(|w| w == EXR_MAGIC));
     let (s, _, _) = call(
         &router,
-        req("GET", &format!("/v1/jobs/{a}/frames?token={token}&format=gif"))
-            .body(Body::empty())
-            .unwrap(),
+        req(
+            "GET",
+            &format!("/v1/jobs/{a}/frames?token={token}&format=gif"),
+        )
+        .body(Body::empty())
+        .unwrap(),
     )
     .await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
@@ -210,8 +249,14 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     ] {
         let (s, h, body) = call(&router, req(m, &uri).body(Body::empty()).unwrap()).await;
         let err = refused(s, &h, &body, StatusCode::FORBIDDEN, &format!("{m} {uri}"));
-        assert!(err["error"]["message"].as_str().unwrap().contains("read-only"));
-        assert!(h[header::WWW_AUTHENTICATE].to_str().unwrap().contains("insufficient_scope"));
+        assert!(err["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("read-only"));
+        assert!(h[header::WWW_AUTHENTICATE]
+            .to_str()
+            .unwrap()
+            .contains("insufficient_scope"));
     }
     let (s, h, body) = call(
         &router,
@@ -221,18 +266,32 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
             .unwrap(),
     )
     .await;
-    refused(s, &h, &body, StatusCode::UNAUTHORIZED, "POST /v1/jobs with a share token");
+    refused(
+        s,
+        &h,
+        &body,
+        StatusCode::UNAUTHORIZED,
+        "POST /v1/jobs with a share token",
+    );
 
     // Expired, tampered, signed by another server, garbage.
     let id: uuid::Uuid = a.parse().unwrap();
     let expired = state.share_token(Resource::Job(id), unix_now() - 1);
     let (s, h, body) = call(
         &router,
-        req("GET", &format!("/v1/jobs/{a}/image.png?token={expired}")).body(Body::empty()).unwrap(),
+        req("GET", &format!("/v1/jobs/{a}/image.png?token={expired}"))
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
     let err = refused(s, &h, &body, StatusCode::UNAUTHORIZED, "expired");
-    assert!(err["error"]["message"].as_str().unwrap().contains("expired"), "{err}");
+    assert!(
+        err["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("expired"),
+        "{err}"
+    );
     let tampered = token.replace(&a, &b);
     let longer = {
         let parts: Vec<&str> = token.split('.').collect();
@@ -254,7 +313,9 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     ] {
         let (s, h, body) = call(
             &router,
-            req("GET", &format!("/v1/jobs/{b}/image.png?token={t}")).body(Body::empty()).unwrap(),
+            req("GET", &format!("/v1/jobs/{b}/image.png?token={t}"))
+                .body(Body::empty())
+                .unwrap(),
         )
         .await;
         refused(s, &h, &body, StatusCode::UNAUTHORIZED, what);
@@ -268,12 +329,21 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
             .unwrap(),
     )
     .await;
-    refused(s, &h, &body, StatusCode::UNAUTHORIZED, "wrong bearer, good share");
+    refused(
+        s,
+        &h,
+        &body,
+        StatusCode::UNAUTHORIZED,
+        "wrong bearer, good share",
+    );
 
     // TTLs are checked; a missing job has no share.
     for (body, status) in [
         (json!({"ttl_s": 0}), StatusCode::UNPROCESSABLE_ENTITY),
-        (json!({"ttl_s": 10_000_000}), StatusCode::UNPROCESSABLE_ENTITY),
+        (
+            json!({"ttl_s": 10_000_000}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
         (json!({"ttl": 5}), StatusCode::UNPROCESSABLE_ENTITY),
         (json!("x"), StatusCode::UNPROCESSABLE_ENTITY),
     ] {
@@ -304,24 +374,37 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     )
     .await;
     assert_eq!(s, StatusCode::OK);
-    assert_eq!(serde_json::from_slice::<Value>(&e).unwrap()["expires_in_s"], 60);
+    assert_eq!(
+        serde_json::from_slice::<Value>(&e).unwrap()["expires_in_s"],
+        60
+    );
     let missing = uuid::Uuid::new_v4();
     let (s, _, _) = call(
         &router,
-        bearer("POST", &format!("/v1/jobs/{missing}/share")).body(Body::empty()).unwrap(),
+        bearer("POST", &format!("/v1/jobs/{missing}/share"))
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
     assert_eq!(s, StatusCode::NOT_FOUND);
 
     // The events share opens /v1/events only.
-    let (s, _, e) = call(&router, bearer("POST", "/v1/events/share").body(Body::empty()).unwrap()).await;
+    let (s, _, e) = call(
+        &router,
+        bearer("POST", "/v1/events/share")
+            .body(Body::empty())
+            .unwrap(),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK);
     let es: Value = serde_json::from_slice(&e).unwrap();
     check_schema(&spec(), "EventsShare", &es);
     let et = es["token"].as_str().unwrap();
     let resp = tower::ServiceExt::oneshot(
         router.clone(),
-        req("GET", es["url"].as_str().unwrap()).body(Body::empty()).unwrap(),
+        req("GET", es["url"].as_str().unwrap())
+            .body(Body::empty())
+            .unwrap(),
     )
     .await
     .unwrap();
@@ -330,10 +413,18 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     drop(resp);
     let (s, h, body) = call(
         &router,
-        req("GET", &format!("/v1/jobs/{a}?token={et}")).body(Body::empty()).unwrap(),
+        req("GET", &format!("/v1/jobs/{a}?token={et}"))
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
-    refused(s, &h, &body, StatusCode::UNAUTHORIZED, "events token on a job");
+    refused(
+        s,
+        &h,
+        &body,
+        StatusCode::UNAUTHORIZED,
+        "events token on a job",
+    );
     state.shutdown().await;
 }
 
@@ -395,12 +486,21 @@ async fn cors_allows_listed_origins_only() {
     // Preflight for a POST with a token and JSON, and for a DELETE.
     let h = preflight(&router, allowed, "POST", "authorization,content-type").await;
     assert_eq!(h["access-control-allow-origin"], allowed);
-    let methods = h["access-control-allow-methods"].to_str().unwrap().to_ascii_uppercase();
+    let methods = h["access-control-allow-methods"]
+        .to_str()
+        .unwrap()
+        .to_ascii_uppercase();
     for m in ["GET", "POST", "DELETE"] {
         assert!(methods.contains(m), "{methods}");
     }
-    let hdrs = h["access-control-allow-headers"].to_str().unwrap().to_ascii_lowercase();
-    assert!(hdrs.contains("authorization") && hdrs.contains("content-type"), "{hdrs}");
+    let hdrs = h["access-control-allow-headers"]
+        .to_str()
+        .unwrap()
+        .to_ascii_lowercase();
+    assert!(
+        hdrs.contains("authorization") && hdrs.contains("content-type"),
+        "{hdrs}"
+    );
     assert!(h.contains_key("access-control-max-age"));
     assert!(!h.contains_key("access-control-allow-credentials"));
     let h = preflight(&router, allowed, "DELETE", "authorization").await;
@@ -410,29 +510,55 @@ async fn cors_allows_listed_origins_only() {
     // request without a token carries it too, so the page can read it.
     let (s, h, _) = call(
         &router,
-        bearer("GET", "/v1/jobs").header(header::ORIGIN, allowed).body(Body::empty()).unwrap(),
+        bearer("GET", "/v1/jobs")
+            .header(header::ORIGIN, allowed)
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(h["access-control-allow-origin"], allowed);
-    assert!(h.get_all(header::VARY).iter().any(|v| v.to_str().unwrap().to_ascii_lowercase().contains("origin")));
+    assert!(h.get_all(header::VARY).iter().any(|v| v
+        .to_str()
+        .unwrap()
+        .to_ascii_lowercase()
+        .contains("origin")));
     let (s, h, _) = call(
         &router,
-        req("GET", "/v1/jobs").header(header::ORIGIN, allowed).body(Body::empty()).unwrap(),
+        req("GET", "/v1/jobs")
+            .header(header::ORIGIN, allowed)
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
     assert_eq!(s, StatusCode::UNAUTHORIZED);
     assert_eq!(h["access-control-allow-origin"], allowed);
-    let exposed = h["access-control-expose-headers"].to_str().unwrap().to_ascii_lowercase();
-    assert!(exposed.contains("www-authenticate") && exposed.contains("location"), "{exposed}");
+    let exposed = h["access-control-expose-headers"]
+        .to_str()
+        .unwrap()
+        .to_ascii_lowercase();
+    assert!(
+        exposed.contains("www-authenticate") && exposed.contains("location"),
+        "{exposed}"
+    );
 
     // Another origin gets no CORS headers at all: the browser refuses.
-    for origin in ["http://evil.example", "http://dash.example.com:3001", "null"] {
+    for origin in [
+        "http://evil.example",
+        "http://dash.example.com:3001",
+        "null",
+    ] {
         let h = preflight(&router, origin, "POST", "authorization,content-type").await;
-        assert!(!h.contains_key("access-control-allow-origin"), "{origin}: {h:?}");
+        assert!(
+            !h.contains_key("access-control-allow-origin"),
+            "{origin}: {h:?}"
+        );
         let (_, h, _) = call(
             &router,
-            bearer("GET", "/v1/jobs").header(header::ORIGIN, origin).body(Body::empty()).unwrap(),
+            bearer("GET", "/v1/jobs")
+                .header(header::ORIGIN, origin)
+                .body(Body::empty())
+                .unwrap(),
         )
         .await;
         assert!(!h.contains_key("access-control-allow-origin"), "{origin}");
@@ -457,7 +583,10 @@ async fn cors_is_off_by_default_and_star_allows_any() {
     assert!(!h.contains_key("access-control-allow-origin"), "{s} {h:?}");
     let (_, h, _) = call(
         &router,
-        req("GET", "/v1/jobs").header(header::ORIGIN, "http://a.example").body(Body::empty()).unwrap(),
+        req("GET", "/v1/jobs")
+            .header(header::ORIGIN, "http://a.example")
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
     assert!(!h.contains_key("access-control-allow-origin"));
@@ -467,11 +596,20 @@ async fn cors_is_off_by_default_and_star_allows_any() {
     c.concurrency = 0;
     c.cors_origins = vec!["*".into()];
     let (state, router) = start(c).await;
-    let h = preflight(&router, "http://anything.example", "POST", "authorization,content-type").await;
+    let h = preflight(
+        &router,
+        "http://anything.example",
+        "POST",
+        "authorization,content-type",
+    )
+    .await;
     assert_eq!(h["access-control-allow-origin"], "*");
     let (_, h, _) = call(
         &router,
-        req("GET", "/healthz").header(header::ORIGIN, "http://b.example").body(Body::empty()).unwrap(),
+        req("GET", "/healthz")
+            .header(header::ORIGIN, "http://b.example")
+            .body(Body::empty())
+            .unwrap(),
     )
     .await;
     assert_eq!(h["access-control-allow-origin"], "*");
@@ -527,10 +665,7 @@ async fn one_event_stream_follows_every_job() {
     assert_eq!(events[0].0, "snapshot", "{text}");
     check_schema(&spec, "Snapshot", &events[0].1);
     for id in ids {
-        let of: Vec<&(String, Value)> = events
-            .iter()
-            .filter(|(_, v)| v["id"] == id)
-            .collect();
+        let of: Vec<&(String, Value)> = events.iter().filter(|(_, v)| v["id"] == id).collect();
         let names: Vec<&str> = of.iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(names.first(), Some(&"status"), "{id}: {names:?}");
         assert_eq!(of[0].1["status"], "queued");
@@ -540,7 +675,11 @@ async fn one_event_stream_follows_every_job() {
             .filter(|(n, _)| n == "status")
             .map(|(_, v)| &v["status"])
             .collect();
-        assert_eq!(statuses.last().unwrap().as_str(), Some("completed"), "{statuses:?}");
+        assert_eq!(
+            statuses.last().unwrap().as_str(),
+            Some("completed"),
+            "{statuses:?}"
+        );
         for (n, v) in &of {
             match n.as_str() {
                 "status" => check_schema(&spec, "Job", v),

@@ -125,7 +125,7 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 fn unhex(s: &str) -> Option<Vec<u8>> {
-    if s.len() % 2 != 0 || !s.is_ascii() {
+    if !s.len().is_multiple_of(2) || !s.is_ascii() {
         return None;
     }
     (0..s.len())
@@ -402,7 +402,10 @@ fn share_request(body: Result<Bytes, BytesRejection>) -> Result<u64, ApiError> {
 
 fn expiry(ttl: u64) -> (u64, String) {
     let exp = unix_now().saturating_add(ttl);
-    (exp, rfc3339(i64::try_from(exp).unwrap_or(i64::MAX / 1000) * 1000))
+    (
+        exp,
+        rfc3339(i64::try_from(exp).unwrap_or(i64::MAX / 1000) * 1000),
+    )
 }
 
 /// `POST /v1/jobs/{id}/share`: read-only URLs of one job.
@@ -476,7 +479,17 @@ mod tests {
         assert_eq!(a.verify(&later, 999), Err(Refusal::BadSignature));
         let events = t.replace(&id.to_string(), "events");
         assert_eq!(a.verify(&events, 999), Err(Refusal::BadSignature));
-        for bad in ["", "v1", "v2.events.read.5.00", "v1.events.write.5.00", "v1.x.read.5.00", "v1.events.read.x.00", "v1.events.read.5.zz", "v1.events.read.5.0", "v1.events.read.5.00.00"] {
+        for bad in [
+            "",
+            "v1",
+            "v2.events.read.5.00",
+            "v1.events.write.5.00",
+            "v1.x.read.5.00",
+            "v1.events.read.x.00",
+            "v1.events.read.5.zz",
+            "v1.events.read.5.0",
+            "v1.events.read.5.00.00",
+        ] {
             assert_eq!(a.verify(bad, 0), Err(Refusal::Malformed), "{bad}");
         }
     }

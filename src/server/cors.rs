@@ -54,8 +54,9 @@ impl Policy {
                 );
             }
             list.push(
-                HeaderValue::from_str(&o.to_ascii_lowercase())
-                    .map_err(|_| anyhow::anyhow!("CORS origin {o:?} is not a valid header value"))?,
+                HeaderValue::from_str(&o.to_ascii_lowercase()).map_err(|_| {
+                    anyhow::anyhow!("CORS origin {o:?} is not a valid header value")
+                })?,
             );
         }
         Ok(Policy::List(list))
@@ -98,12 +99,20 @@ mod tests {
         let p = |v: &[&str]| Policy::parse(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
         assert!(matches!(p(&[]).unwrap(), Policy::None));
         assert!(matches!(p(&["", " "]).unwrap(), Policy::None));
-        assert!(matches!(p(&["https://a.example", "*"]).unwrap(), Policy::Any));
+        assert!(matches!(
+            p(&["https://a.example", "*"]).unwrap(),
+            Policy::Any
+        ));
         match p(&["https://A.example:8443/", "http://127.0.0.1:3000"]).unwrap() {
             Policy::List(l) => assert_eq!(l, ["https://a.example:8443", "http://127.0.0.1:3000"]),
             other => panic!("{other:?}"),
         }
-        for bad in ["a.example", "https://", "https://a.example/path", "ftp://a.example"] {
+        for bad in [
+            "a.example",
+            "https://",
+            "https://a.example/path",
+            "ftp://a.example",
+        ] {
             assert!(p(&[bad]).is_err(), "{bad}");
         }
     }

@@ -18,9 +18,9 @@ mod hub;
 mod jobs;
 mod metrics;
 mod model;
+mod probe;
 mod routes;
 mod store;
-mod probe;
 mod streams;
 mod submit;
 
@@ -82,8 +82,13 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = Limits::default().max_queue)]
     pub max_queue: usize,
     /// An origin whose pages may call the API from a browser (CORS), like
-    /// https://dash.example.com; repeatable; `*` allows any. Default: none.
-    #[arg(long = "cors-origin", value_name = "ORIGIN", env = "RADIANT_CORS_ORIGINS", value_delimiter = ',')]
+    /// `https://dash.example.com`; repeatable; `*` allows any. Default: none.
+    #[arg(
+        long = "cors-origin",
+        value_name = "ORIGIN",
+        env = "RADIANT_CORS_ORIGINS",
+        value_delimiter = ','
+    )]
     pub cors_origins: Vec<String>,
     /// When requests need an access token: `auto` is on when a token is
     /// configured or the address is not a loopback one.

@@ -24,7 +24,12 @@ pub fn healthcheck(args: HealthcheckArgs) -> anyhow::Result<()> {
     let mut addr: SocketAddr = args
         .addr
         .to_socket_addrs()
-        .with_context(|| format!("--addr {:?} is not an address like 127.0.0.1:8080", args.addr))?
+        .with_context(|| {
+            format!(
+                "--addr {:?} is not an address like 127.0.0.1:8080",
+                args.addr
+            )
+        })?
         .next()
         .with_context(|| format!("--addr {:?} resolves to nothing", args.addr))?;
     if addr.ip().is_unspecified() {

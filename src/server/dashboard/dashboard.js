@@ -15,6 +15,7 @@ const state = {
   jobs: new Map(),      // id -> Job
   selected: null,       // id
   shares: new Map(),    // id -> share response
+  total: 0,             // jobs on the server, from the last listing
   events: null,         // EventSource
   retry: null,
 };
@@ -178,6 +179,7 @@ function upsert(job) {
   }
   fillRow(row, job);
   $('no-jobs').hidden = state.jobs.size > 0;
+  $('job-count').textContent = `(${Math.max(state.total, state.jobs.size)})`;
   if (job.id === state.selected) {
     showFacts(job);
     if (old && !TERMINAL.has(old.status) && TERMINAL.has(job.status)) loadReport(job.id);
@@ -223,8 +225,8 @@ function fillRow(row, job) {
 
 async function loadJobs() {
   const list = await api('GET', '/v1/jobs?limit=50');
+  state.total = list.total;
   for (const j of list.jobs.slice().reverse()) upsert(j);
-  $('job-count').textContent = list.total ? `(${list.total})` : '';
   return list;
 }
 
