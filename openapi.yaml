@@ -298,12 +298,12 @@ paths:
         or the server stops.
       security: [{bearer: []}, {shareToken: []}]
       responses:
-        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: 'The event stream (sent with `X-Accel-Buffering: no`).'
           content:
             text/event-stream:
               schema: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
   /v1/events/share:
     post:
       tags: [embedding]

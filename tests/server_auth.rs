@@ -197,7 +197,11 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     for key in ["job", "image_png", "image_exr", "frames", "events"] {
         let uri = sh["urls"][key].as_str().unwrap();
         assert!(uri.starts_with(&format!("/v1/jobs/{a}")), "{uri}");
-        let (s, _, body) = call(&router, req("GET", uri).body(Body::empty()).unwrap()).await;
+        let (s, h, body) = call(&router, req("GET", uri).body(Body::empty()).unwrap()).await;
+        if key == "frames" || key == "events" {
+            // Streams tell proxies not to buffer them.
+            assert_eq!(h["x-accel-buffering"], "no", "{key}");
+        }
         assert_eq!(
             s,
             StatusCode::OK,
