@@ -428,10 +428,21 @@ async fn the_dashboard_in_a_real_browser() {
     let bar = format!("#jobs tr[data-id=\"{id}\"] .bar");
     const FRACTION: &str = "return Number(document.querySelector(arguments[0]).dataset.fraction)";
     let f1 = s.js(FRACTION, json!([bar])).await.as_f64().unwrap();
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    let f2 = s.js(FRACTION, json!([bar])).await.as_f64().unwrap();
-    assert!(f2 > f1, "the progress bar advances: {f1} then {f2}");
-    eprintln!("progress bar: {f1:.4} then {f2:.4} 1.5 s later");
+    let t0 = Instant::now();
+    let mut f2 = f1;
+    // Polled, not timed: a loaded machine renders slower, not wrongly.
+    while f2 <= f1 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the progress bar never advanced from {f1}"
+        );
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        f2 = s.js(FRACTION, json!([bar])).await.as_f64().unwrap();
+    }
+    eprintln!(
+        "progress bar: {f1:.4} then {f2:.4} {:.1} s later",
+        t0.elapsed().as_secs_f64()
+    );
     let width = s
         .js(
             "return document.querySelector(arguments[0] + ' .fill').style.width",
