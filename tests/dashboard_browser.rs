@@ -503,6 +503,10 @@ async fn the_dashboard_in_a_real_browser() {
         "the report or its absence",
     )
     .await;
+    let plot = s
+        .js("const r = document.getElementById('report'); return r.hidden ? 'none' : r.naturalWidth + 'px wide'", json!([]))
+        .await;
+    eprintln!("convergence plot: {plot}");
 
     // From other origins: allowed one works, the other is blocked.
     let events_url: Value = http

@@ -194,7 +194,15 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     assert_eq!(sh["expires_in_s"], 3600);
     let token = sh["token"].as_str().unwrap().to_string();
     // Every read URL of the job opens with it, with no header.
-    for key in ["job", "image_png", "image_exr", "frames", "events"] {
+    for key in [
+        "job",
+        "image_png",
+        "image_exr",
+        "frames",
+        "events",
+        "report",
+        "report_svg",
+    ] {
         let uri = sh["urls"][key].as_str().unwrap();
         assert!(uri.starts_with(&format!("/v1/jobs/{a}")), "{uri}");
         let (s, h, body) = call(&router, req("GET", uri).body(Body::empty()).unwrap()).await;

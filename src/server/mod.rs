@@ -11,6 +11,7 @@
 //! threads: they run on blocking threads inside one shared rayon pool.
 
 pub mod auth;
+mod comparisons;
 pub mod cors;
 mod dashboard;
 mod error;
@@ -19,6 +20,7 @@ mod jobs;
 mod metrics;
 mod model;
 mod probe;
+mod reference;
 mod routes;
 mod store;
 mod streams;
