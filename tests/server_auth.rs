@@ -64,6 +64,9 @@ async fn bearer_tokens_guard_every_route_but_health_and_the_dashboard() {
     let (state, router) = start(c).await;
     assert!(state.auth_is_on());
 
+    // Share tokens travel in URLs: the dashboard keeps them out of Referer.
+    let (_, h, _) = call(&router, req("GET", "/").body(Body::empty()).unwrap()).await;
+    assert_eq!(h["referrer-policy"], "no-referrer");
     // Open without a token.
     for uri in [
         "/healthz",
