@@ -16,10 +16,23 @@ info:
     Every error is `{"error": {"code", "message", "path"}}`: `path` is the
     JSON pointer of the bad value when there is one. 4xx statuses are the
     client's mistakes, 5xx the server's.
+
+    Access tokens are off on the default loopback address and on when the
+    server listens on any other (`radiant serve --auth`, `--token`). Then
+    every route but `/healthz`, `/openapi.yaml` and the dashboard's files
+    needs `Authorization: Bearer TOKEN`, except that a job's read routes
+    (and `/v1/events`) also take a read-only share token in `?token=`,
+    minted by `POST /v1/jobs/{id}/share` (`POST /v1/events/share`), for
+    `<img src>` and `EventSource`, which cannot send headers. A missing,
+    wrong or expired token, or a share token of another job, is 401
+    `unauthorized` with `WWW-Authenticate`; a share token used to write is
+    403 `forbidden`.
   license:
     name: MIT OR Apache-2.0
 servers:
   - url: http://127.0.0.1:8080
+security:
+  - bearer: []
 tags:
   - name: jobs
   - name: streams
@@ -27,6 +40,7 @@ tags:
     description: Speed against error, per job and across estimators.
   - name: assets
   - name: service
+  - name: embedding
 paths:
   /v1/jobs:
     post:
@@ -49,6 +63,7 @@ paths:
                   scene: cornell-box
                   settings: {spp: 64, resolution: [256, 256]}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '201':
           description: The job, queued.
           headers:
@@ -83,6 +98,7 @@ paths:
           required: false
           schema: {type: integer, minimum: 0, default: 0}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: A page of jobs.
           content:
@@ -97,7 +113,9 @@ paths:
       tags: [jobs]
       operationId: getJob
       summary: A job's status, progress, error estimate and warnings
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The job.
           content:
@@ -114,6 +132,8 @@ paths:
         stopped, and its last frame stays readable. Canceling a canceled job
         is a no-op; a completed or failed job cannot be canceled (409).
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '200':
           description: The job, canceled.
           content:
@@ -129,7 +149,9 @@ paths:
       tags: [jobs]
       operationId: getImagePng
       summary: The latest frame, tone-mapped to 8-bit sRGB
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: PNG image.
           headers:
@@ -147,7 +169,9 @@ paths:
       tags: [jobs]
       operationId: getImageExr
       summary: The latest frame, linear float32 OpenEXR
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: EXR image.
           content:
@@ -173,7 +197,9 @@ paths:
           in: query
           required: false
           schema: {type: string, enum: [png, exr], default: png}
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The stream (boundary `radiant-frame`).
           content:
@@ -194,7 +220,9 @@ paths:
         `progress` (a ProgressEvent after each pass of samples), `frame` (a
         FrameEvent for each new frame). The last event is the `status` of
         the finished job; then the stream ends.
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The event stream.
           content:
@@ -219,7 +247,9 @@ paths:
         when there is a reference (`efficiency_basis`). Seconds exclude the
         time the server spent measuring (`overhead_s`). While the job runs
         the series grows; a queued job has no points yet.
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The report.
           content:
@@ -237,7 +267,9 @@ paths:
       description: |
         The true RMSE when the job has a reference, else the estimated one;
         a 1/√t line is drawn for comparison. "no data" before the first pass.
+      security: [{bearer: []}, {shareToken: []}]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: An SVG image.
           content:
@@ -251,6 +283,7 @@ paths:
       operationId: listReferences
       summary: "The bundled reference images (usable as {\"bundled\": name})"
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The bundled references.
           content:
@@ -271,6 +304,7 @@ paths:
           application/octet-stream:
             schema: {type: string, format: binary}
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '201':
           description: Stored.
           headers:
@@ -297,6 +331,7 @@ paths:
       operationId: getReference
       summary: An uploaded reference image, as it was uploaded
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The EXR.
           content:
@@ -332,6 +367,7 @@ paths:
                   strategies: [cosine, light, mis]
                   samplers: [independent, sobol]
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '201':
           description: The comparison, queued.
           headers:
@@ -356,6 +392,7 @@ paths:
       operationId: getComparison
       summary: The comparison's jobs and its table, most efficient first
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The comparison.
           content:
@@ -371,6 +408,7 @@ paths:
       operationId: getComparisonSvg
       summary: RMSE against render time for every combination (log-log)
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: An SVG image.
           content:
@@ -389,6 +427,7 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/AssetList'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '500': {$ref: '#/components/responses/Internal'}
   /v1/assets/{path}:
     parameters:
@@ -431,6 +470,7 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Asset'}
         '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '409':
           description: 'A folder of the path is a file, or the path is a folder (`asset_conflict`).'
           content:
@@ -449,6 +489,7 @@ paths:
       operationId: listScenes
       summary: The bundled scenes (usable by name as a job's scene)
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: The scenes.
           content:
@@ -459,6 +500,7 @@ paths:
       tags: [service]
       operationId: health
       summary: Liveness
+      security: []
       responses:
         '200':
           description: Serving.
@@ -482,6 +524,7 @@ paths:
         `radiant_frames_served_total`, `radiant_jobs_submitted_total`,
         `radiant_jobs_rejected_total`.
       responses:
+        '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
           description: Prometheus text format 0.0.4.
           content:
@@ -493,13 +536,132 @@ paths:
       tags: [service]
       operationId: openapi
       summary: This document
+      security: []
       responses:
         '200':
           description: OpenAPI 3.1 YAML.
           content:
             application/yaml:
               schema: {type: string}
+  /v1/events:
+    get:
+      tags: [streams, embedding]
+      operationId: streamAllEvents
+      summary: Server-Sent Events of every job, over one connection
+      description: |
+        For dashboards: a browser opens at most six connections per host over
+        HTTP/1.1, so one stream follows every job. First a `snapshot` event
+        (a Snapshot: the unfinished jobs), then `status` (the whole Job, on
+        each job's submission and change of state) and `progress` (a
+        ProgressEvent, at most every 100 ms per job) for every job. A client
+        too slow to keep up gets `lagged` (`{"missed": N}`) and should fetch
+        `GET /v1/jobs` again. The stream stays open until the client leaves
+        or the server stops.
+      security: [{bearer: []}, {shareToken: []}]
+      responses:
+        '200':
+          description: 'The event stream (sent with `X-Accel-Buffering: no`).'
+          content:
+            text/event-stream:
+              schema: {type: string}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+  /v1/events/share:
+    post:
+      tags: [embedding]
+      operationId: shareEvents
+      summary: A read-only, expiring URL of GET /v1/events
+      description: For `EventSource`, which cannot send an Authorization header.
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/ShareRequest'}
+      responses:
+        '200':
+          description: The share URL.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/EventsShare'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+  /v1/jobs/{id}/share:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    post:
+      tags: [embedding]
+      operationId: shareJob
+      summary: Read-only, expiring URLs of one job's images and streams
+      description: |
+        The token (HMAC-SHA256 over the job id, the scope `read` and the
+        expiry, keyed from the server's access token) opens every GET under
+        `/v1/jobs/{id}` and nothing else: not another job, not a write. The
+        URLs are relative to the server. Tokens stay valid across restarts
+        with the same access token; changing the token revokes them all.
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/ShareRequest'}
+      responses:
+        '200':
+          description: The share URLs.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/JobShare'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '422': {$ref: '#/components/responses/Unprocessable'}
+  /:
+    get:
+      tags: [embedding]
+      operationId: dashboard
+      summary: The dashboard (HTML)
+      security: []
+      responses:
+        '200':
+          description: The page; its script and style are /dashboard.js and /dashboard.css.
+          content:
+            text/html:
+              schema: {type: string}
+  /dashboard.js:
+    get:
+      tags: [embedding]
+      operationId: dashboardScript
+      summary: The dashboard's script
+      security: []
+      responses:
+        '200':
+          description: JavaScript.
+          content:
+            text/javascript:
+              schema: {type: string}
+  /dashboard.css:
+    get:
+      tags: [embedding]
+      operationId: dashboardStyle
+      summary: The dashboard's style sheet
+      security: []
+      responses:
+        '200':
+          description: CSS.
+          content:
+            text/css:
+              schema: {type: string}
 components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: The server's access token (`--token`, `RADIANT_TOKEN`, or printed once on start when generated).
+    shareToken:
+      type: apiKey
+      in: query
+      name: token
+      description: A read-only share token from POST /v1/jobs/{id}/share or POST /v1/events/share.
   parameters:
     JobId:
       name: id
@@ -516,6 +678,24 @@ components:
   responses:
     BadRequest:
       description: 'Unreadable request: malformed JSON (`malformed_json`), a bad query (`invalid_query`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Unauthorized:
+      description: 'No token, a wrong or expired one, or a share token of another job or route (`unauthorized`).'
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="radiant"`, with `error="invalid_token"` for a token that was refused.'
+          schema: {type: string}
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    Forbidden:
+      description: 'A read-only share token used for a write (`forbidden`).'
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="radiant", error="insufficient_scope"`.'
+          schema: {type: string}
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -965,3 +1145,45 @@ components:
       properties:
         status: {type: string, enum: [ok, stopping]}
         version: {type: string}
+    ShareRequest:
+      type: object
+      additionalProperties: false
+      properties:
+        ttl_s: {type: integer, minimum: 1, maximum: 604800, default: 3600, description: Seconds until the token expires.}
+    JobShare:
+      type: object
+      additionalProperties: false
+      required: [token, scope, expires_at, expires_in_s, urls]
+      properties:
+        token: {type: string, description: 'v1.{job id}.read.{expiry, Unix seconds}.{HMAC, hex}'}
+        scope: {type: string, enum: [read]}
+        expires_at: {type: string, format: date-time}
+        expires_in_s: {type: integer, minimum: 1}
+        urls:
+          type: object
+          additionalProperties: false
+          required: [job, image_png, image_exr, frames, events, report, report_svg]
+          properties:
+            job: {type: string}
+            image_png: {type: string}
+            image_exr: {type: string}
+            frames: {type: string}
+            events: {type: string}
+            report: {type: string}
+            report_svg: {type: string}
+    EventsShare:
+      type: object
+      additionalProperties: false
+      required: [token, scope, expires_at, expires_in_s, url]
+      properties:
+        token: {type: string}
+        scope: {type: string, enum: [read]}
+        expires_at: {type: string, format: date-time}
+        expires_in_s: {type: integer, minimum: 1}
+        url: {type: string, description: /v1/events with the token.}
+    Snapshot:
+      type: object
+      additionalProperties: false
+      required: [jobs]
+      properties:
+        jobs: {type: array, items: {$ref: '#/components/schemas/Job'}}
