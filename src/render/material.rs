@@ -235,6 +235,49 @@ fn flip_z(v: Vec3) -> Vec3 {
     Vec3::new(v.x, v.y, -v.z)
 }
 
+/// The one-sided Lambertian lobe, inlined both in the fast path of the
+/// public methods and in the out-of-line general ones.
+mod lambert {
+    use super::{warp, BsdfSample, FRAC_1_PI};
+    use glam::{Vec2, Vec3};
+
+    #[inline(always)]
+    pub fn eval(albedo: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
+        if wo.z <= 0.0 || wi.z <= 0.0 {
+            Vec3::ZERO
+        } else {
+            albedo * (FRAC_1_PI * wi.z)
+        }
+    }
+
+    #[inline(always)]
+    pub fn pdf(wo: Vec3, wi: Vec3) -> f32 {
+        if wo.z <= 0.0 || wi.z <= 0.0 {
+            0.0
+        } else {
+            warp::cosine_hemisphere_pdf(wi.z)
+        }
+    }
+
+    #[inline(always)]
+    pub fn sample(albedo: Vec3, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
+        if wo.z <= 0.0 {
+            return None;
+        }
+        let wi = warp::cosine_hemisphere(u);
+        let pdf = warp::cosine_hemisphere_pdf(wi.z);
+        if pdf <= 0.0 {
+            return None;
+        }
+        Some(BsdfSample {
+            wi,
+            weight: albedo,
+            pdf,
+            delta: false,
+        })
+    }
+}
+
 impl Bsdf {
     // The public methods keep the Lambertian case inline in the path loop
     // and call out for the others, so a scene of diffuse surfaces pays for
@@ -244,13 +287,7 @@ impl Bsdf {
     #[inline(always)]
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> Vec3 {
         match *self {
-            Bsdf::Diffuse { albedo } => {
-                if wo.z <= 0.0 || wi.z <= 0.0 {
-                    Vec3::ZERO
-                } else {
-                    albedo * (FRAC_1_PI * wi.z)
-                }
-            }
+            Bsdf::Diffuse { albedo } => lambert::eval(albedo, wo, wi),
             _ => self.eval_any(wo, wi),
         }
     }
@@ -260,13 +297,7 @@ impl Bsdf {
     #[inline(always)]
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
         match *self {
-            Bsdf::Diffuse { .. } => {
-                if wo.z <= 0.0 || wi.z <= 0.0 {
-                    0.0
-                } else {
-                    warp::cosine_hemisphere_pdf(wi.z)
-                }
-            }
+            Bsdf::Diffuse { .. } => lambert::pdf(wo, wi),
             _ => self.pdf_any(wo, wi),
         }
     }
@@ -276,22 +307,7 @@ impl Bsdf {
     #[inline(always)]
     pub fn sample(&self, wo: Vec3, u: Vec2, u_lobe: f32) -> Option<BsdfSample> {
         match *self {
-            Bsdf::Diffuse { albedo } => {
-                if wo.z <= 0.0 {
-                    return None;
-                }
-                let wi = warp::cosine_hemisphere(u);
-                let pdf = warp::cosine_hemisphere_pdf(wi.z);
-                if pdf <= 0.0 {
-                    return None;
-                }
-                Some(BsdfSample {
-                    wi,
-                    weight: albedo,
-                    pdf,
-                    delta: false,
-                })
-            }
+            Bsdf::Diffuse { albedo } => lambert::sample(albedo, wo, u),
             _ => self.sample_any(wo, u, u_lobe),
         }
     }
@@ -300,13 +316,7 @@ impl Bsdf {
     #[inline(never)]
     fn eval_any(&self, wo: Vec3, wi: Vec3) -> Vec3 {
         match *self {
-            Bsdf::Diffuse { albedo } => {
-                if wo.z <= 0.0 || wi.z <= 0.0 {
-                    Vec3::ZERO
-                } else {
-                    albedo * (FRAC_1_PI * wi.z)
-                }
-            }
+            Bsdf::Diffuse { albedo } => lambert::eval(albedo, wo, wi),
             Bsdf::Conductor {
                 fresnel,
                 alpha,
@@ -347,13 +357,7 @@ impl Bsdf {
     #[inline(never)]
     fn pdf_any(&self, wo: Vec3, wi: Vec3) -> f32 {
         match *self {
-            Bsdf::Diffuse { .. } => {
-                if wo.z <= 0.0 || wi.z <= 0.0 {
-                    0.0
-                } else {
-                    warp::cosine_hemisphere_pdf(wi.z)
-                }
-            }
+            Bsdf::Diffuse { .. } => lambert::pdf(wo, wi),
             Bsdf::Conductor {
                 alpha, two_sided, ..
             } => {
@@ -388,22 +392,7 @@ impl Bsdf {
     #[inline(never)]
     fn sample_any(&self, wo: Vec3, u: Vec2, u_lobe: f32) -> Option<BsdfSample> {
         match *self {
-            Bsdf::Diffuse { albedo } => {
-                if wo.z <= 0.0 {
-                    return None;
-                }
-                let wi = warp::cosine_hemisphere(u);
-                let pdf = warp::cosine_hemisphere_pdf(wi.z);
-                if pdf <= 0.0 {
-                    return None;
-                }
-                Some(BsdfSample {
-                    wi,
-                    weight: albedo,
-                    pdf,
-                    delta: false,
-                })
-            }
+            Bsdf::Diffuse { albedo } => lambert::sample(albedo, wo, u),
             Bsdf::Conductor {
                 fresnel,
                 alpha,
