@@ -3,7 +3,7 @@
 //! - rays/s, closest hit and shadow (any hit), on the Cornell box (36
 //!   triangles: the flat SIMD list) and on an icosphere of 1 310 720
 //!   triangles (obvhs CWBVH), with random rays drawn as in
-//!   /work/measure/RESULTS.md for Embree: origins uniform in the bounding box
+//!   the Embree anchor (benches/anchors/): origins uniform in the bounding box
 //!   [-1, 1]³ scaled 1.2, directions uniform on the sphere, fixed seed;
 //! - the BVH build of that icosphere;
 //! - samples/s of the whole path tracer on the Cornell box at 256², 7

@@ -1,5 +1,5 @@
 //! Every BSDF against itself and against closed forms: χ² goodness-of-fit of
-//! `sample` against `pdf` (../shared/testing.md), pdf normalization,
+//! `sample` against `pdf` (docs/testing.md), pdf normalization,
 //! sample weight = eval/pdf, white-furnace energy bounds and the Fresnel
 //! formulas' known values.
 

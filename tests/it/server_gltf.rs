@@ -2,12 +2,10 @@
 //! `PUT /v1/assets/{path}`, then a job names it; refused paths, sizes and
 //! files are clear 4xx errors.
 
-#[path = "server_common.rs"]
-mod common;
+use crate::common::server::*;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use common::*;
 use serde_json::{json, Value};
 
 fn fixture(name: &str) -> Vec<u8> {

@@ -2,12 +2,10 @@
 //! (bundled, uploaded, another job), and comparisons of strategies ×
 //! samplers.
 
-#[path = "server_common.rs"]
-mod common;
+use crate::common::server::*;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use common::*;
 use serde_json::{json, Value};
 use std::time::Duration;
 

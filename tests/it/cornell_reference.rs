@@ -10,7 +10,7 @@
 //! scaled by the ratio of sample counts (the same estimator family), which at
 //! 64 vs 16 896 spp adds 0.4% to the variance.
 
-mod common;
+use crate::common::stats;
 
 use radiant::render::{self, NoObserver, PassOptions, SamplerKind, Settings, Strategy};
 
@@ -44,7 +44,7 @@ fn check(strategy: Strategy, sampler: SamplerKind, spp: u32) {
     );
 
     let n = snap.mean.data.len() * 3;
-    let z = common::sidak_z(n, 0.01);
+    let z = stats::sidak_z(n, 0.01);
     let scale = 1.0 + spp as f64 / ref_spp as f64;
     let mut pass = 0usize;
     let (mut sum, mut sum_ref) = ([0.0f64; 3], [0.0f64; 3]);

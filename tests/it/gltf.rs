@@ -4,9 +4,7 @@
 //! *.expected.json, which the script computed on its own from the scene
 //! graph and the texture.
 
-mod common;
-
-use common::{assert_z, sidak_z};
+use crate::common::stats::{assert_z, sidak_z};
 use glam::Vec3;
 use radiant::render::geometry::Ray;
 use radiant::render::material::Material;

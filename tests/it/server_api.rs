@@ -1,11 +1,9 @@
 //! The API through the router (tower::ServiceExt::oneshot, no socket).
 
-#[path = "server_common.rs"]
-mod common;
+use crate::common::server::*;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use common::*;
 use serde_json::{json, Value};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,12 +1,10 @@
 //! Access tokens, share URLs, CORS and the all-jobs event stream, through
 //! the router (no socket).
 
-#[path = "server_common.rs"]
-mod common;
+use crate::common::server::*;
 
 use axum::body::Body;
 use axum::http::{header, HeaderMap, Request, StatusCode};
-use common::*;
 use radiant::server::auth::{unix_now, Resource};
 use serde_json::{json, Value};
 

@@ -1,53 +1,27 @@
 //! A real `radiant serve` killed with SIGKILL while it has completed,
 //! running and queued jobs, then started again on the same data dir.
 
-#[path = "server_common.rs"]
-mod common;
+use crate::common::server::*;
 
+use crate::common::process::{radiant, serve, Serve};
 use serde_json::{json, Value};
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
-struct Server {
-    child: Child,
-    base: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn spawn(dir: &Path) -> Server {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_radiant"))
-        .args([
-            "serve",
-            "--addr",
-            "127.0.0.1:0",
-            "--frame-interval-ms",
-            "50",
-            "--data-dir",
-        ])
-        .arg(dir)
-        .env("RUST_LOG", "radiant=warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("radiant starts");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let base = line
-        .trim()
-        .strip_prefix("radiant: listening on ")
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_string();
-    Server { child, base }
+fn spawn(dir: &Path) -> Serve {
+    let mut cmd = radiant();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--frame-interval-ms",
+        "50",
+        "--data-dir",
+    ])
+    .arg(dir)
+    .stderr(Stdio::inherit());
+    serve(cmd)
 }
 
 async fn job(client: &reqwest::Client, base: &str, id: &str) -> Value {
@@ -101,7 +75,7 @@ async fn png(client: &reqwest::Client, base: &str, id: &str) -> Vec<u8> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigkill_loses_nothing_and_leaves_nothing_running() {
-    let dir = common::temp_dir("restart");
+    let dir = temp_dir("restart");
     let client = reqwest::Client::new();
     let server = spawn(&dir);
     let base = server.base.clone();
@@ -157,7 +131,7 @@ async fn sigkill_loses_nothing_and_leaves_nothing_running() {
     for id in &queued {
         let v = wait(&client, &base, id, |v| v["status"] == "completed").await;
         assert_eq!(v["attempts"], 1);
-        assert!(png(&client, &base, id).await.starts_with(common::PNG_MAGIC));
+        assert!(png(&client, &base, id).await.starts_with(PNG_MAGIC));
     }
     let list: Value = client
         .get(format!("{base}/v1/jobs?status=running"))

@@ -11,32 +11,24 @@
 //!   EventSource reach the API when that origin is allowed, and are blocked
 //!   by the browser when it is not.
 //!
-//! Without chromium and chromedriver the test says so loudly and passes,
-//! unless RADIANT_REQUIRE_BROWSER=1 (which .ci/run sets after installing
-//! them). With RADIANT_DASHBOARD_SCREENSHOT=FILE it also renders the Cornell
+//! It is ignored by default, so a plain `cargo test` lists it as ignored
+//! rather than passing it unseen; `cargo test -- --include-ignored` runs it
+//! (as `.ci/run` does after installing chromium), and then a missing
+//! chromium or chromedriver fails it by name. With RADIANT_DASHBOARD_SCREENSHOT=FILE it also renders the Cornell
 //! box and saves a screenshot of the dashboard there (docs/dashboard.png).
 //!
 //! The WebDriver client is the few JSON commands below over reqwest (already
 //! a dev-dependency), rather than a WebDriver crate and its TLS stack.
 
+use crate::common::process::{radiant, serve, Reap};
 use base64::Engine;
 use serde_json::{json, Value};
-use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, TcpListener};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const TOKEN: &str = "browser-test-token-0123456789";
-
-/// Kills a child process when dropped (a failed assertion included).
-struct Reap(Child);
-impl Drop for Reap {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0")
@@ -261,19 +253,22 @@ return out;
 "#;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs Debian's chromium and chromium-driver: cargo test -- --include-ignored (.ci/run installs them)"]
 async fn the_dashboard_in_a_real_browser() {
-    let (Some(chromium), Some(driver)) = (
-        find(&["chromium", "chromium-browser", "google-chrome"]),
-        find(&["chromedriver"]),
-    ) else {
-        let msg = "\n\n*** SKIPPED the_dashboard_in_a_real_browser: chromium and chromedriver are not installed.\n\
-                   *** apt-get install -y chromium chromium-driver (.ci/run does it and sets RADIANT_REQUIRE_BROWSER=1)\n";
-        assert!(
-            std::env::var_os("RADIANT_REQUIRE_BROWSER").is_none(),
-            "{msg}"
+    let chromium = find(&["chromium", "chromium-browser", "google-chrome"]);
+    let driver = find(&["chromedriver"]);
+    let missing: Vec<&str> = [
+        ("chromium", chromium.is_none()),
+        ("chromedriver", driver.is_none()),
+    ]
+    .into_iter()
+    .filter_map(|(name, gone)| gone.then_some(name))
+    .collect();
+    let (Some(chromium), Some(driver)) = (chromium, driver) else {
+        panic!(
+            "the browser test needs {} on PATH: apt-get install -y chromium chromium-driver",
+            missing.join(" and ")
         );
-        eprintln!("{msg}");
-        return;
     };
     let tmp = std::env::temp_dir().join(format!("radiant-browser-{}", uuid::Uuid::new_v4()));
     std::fs::create_dir_all(&tmp).unwrap();
@@ -284,8 +279,8 @@ async fn the_dashboard_in_a_real_browser() {
     let allowed_origin = format!("http://{allowed}");
 
     // The real server binary, tokens on (loopback would leave them off).
-    let mut server = Command::new(env!("CARGO_BIN_EXE_radiant"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--auth", "on"])
+    let mut cmd = radiant();
+    cmd.args(["serve", "--addr", "127.0.0.1:0", "--auth", "on"])
         .arg("--data-dir")
         .arg(tmp.join("data"))
         .args([
@@ -295,20 +290,9 @@ async fn the_dashboard_in_a_real_browser() {
             &allowed_origin,
         ])
         .env("RADIANT_TOKEN", TOKEN)
-        .env("RUST_LOG", "radiant=warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("radiant starts");
-    let stdout = server.stdout.take().expect("piped stdout");
-    let _server = Reap(server);
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line).unwrap();
-    let api = line
-        .trim()
-        .strip_prefix("radiant: listening on ")
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_string();
+        .stderr(Stdio::inherit());
+    let server = serve(cmd);
+    let api = server.base.clone();
 
     // chromedriver and a session.
     let port = free_port();

@@ -2,39 +2,12 @@
 //! token is printed once and works, the health probe needs no token, and
 //! bad configuration stops the server with a clear message.
 
+use crate::common::process::{radiant, Reap};
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-
-const ENV: [&str; 6] = [
-    "RADIANT_TOKEN",
-    "RADIANT_TOKEN_FILE",
-    "RADIANT_AUTH",
-    "RADIANT_CORS_ORIGINS",
-    "RADIANT_ADDR",
-    "RADIANT_DATA_DIR",
-];
-
-fn radiant() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_radiant"));
-    for v in ENV {
-        c.env_remove(v);
-    }
-    c.env("RUST_LOG", "radiant=warn");
-    c
-}
-
-struct Reap(Child);
-impl Drop for Reap {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use std::process::Stdio;
 
 fn temp_dir() -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("radiant-cli-{}", uuid::Uuid::new_v4()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    crate::common::server::temp_dir("cli")
 }
 
 #[tokio::test]

@@ -3,7 +3,7 @@
 //! shared mesh edges, degenerate input, grazing angles, tiny bright lights,
 //! NaN and infinite radiance, and scale invariance of closed-form answers.
 
-mod common;
+use crate::common::stats;
 
 use glam::{Vec2, Vec3};
 use radiant::render::geometry::{spawn_origin, Ray};
@@ -205,7 +205,7 @@ fn rays_at_shared_edges_and_vertices_never_slip_through() {
             "shapes": [{"type": "mesh", "material": "m", "positions": pos, "indices": tris}],
             "lights": [{"type": "environment", "radiance": 1}]
         });
-        let (s, _) = common::render_json(&scene, &settings(Strategy::Bsdf, 4, 3));
+        let (s, _) = stats::render_json(&scene, &settings(Strategy::Bsdf, 4, 3));
         assert!(
             s.mean.data.iter().all(|p| p[0] == 0.0),
             "level {level}: environment light leaked in"
@@ -244,7 +244,7 @@ fn degenerate_input_gives_no_nan_and_no_panic() {
         "lights": [{"type": "point", "position": [0, 0, 0], "intensity": 1}, {"type": "environment", "radiance": 0.1}]
     });
     for st in Strategy::ALL {
-        let (s, p) = common::render_json(&scene, &settings(st, 8, 5));
+        let (s, p) = stats::render_json(&scene, &settings(st, 8, 5));
         assert_eq!(p.nan_samples, 0, "{st:?}");
         assert!(
             s.mean
@@ -313,13 +313,13 @@ fn tiny_bright_sphere_lights_keep_their_irradiance() {
                        {"type": "sphere", "center": [0, 0, d], "radius": r, "emission": 1.0 / sin2}]
         });
         for st in [Strategy::Light, Strategy::Mis] {
-            let (s, p) = common::render_json(&scene, &settings(st, 16, 1));
+            let (s, p) = stats::render_json(&scene, &settings(st, 16, 1));
             assert_eq!(p.nan_samples, 0);
-            common::assert_z(
+            stats::assert_z(
                 &format!("sphere light r = {r:e} {st:?}"),
                 &s,
                 rho,
-                common::sidak_z(12 + 4, 0.01),
+                stats::sidak_z(12 + 4, 0.01),
             );
             cases += 1;
         }
@@ -337,7 +337,7 @@ fn infinite_radiance_never_reaches_the_film() {
         "shapes": [{"type": "quad", "material": "floor", "transform": [{"scale": 10}]},
                    {"type": "quad", "emission": 3.0e38, "transform": [{"scale": 100}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": [0, 0, 1]}]}]
     });
-    let (s, p) = common::render_json(&scene, &settings(Strategy::Mis, 4, 2));
+    let (s, p) = stats::render_json(&scene, &settings(Strategy::Mis, 4, 2));
     assert!(p.nan_samples > 0, "the test must inject non-finite samples");
     assert!(s
         .mean
@@ -367,7 +367,7 @@ fn closed_forms_hold_at_every_scale_and_far_from_the_origin() {
         (1e3, 1e6),
         (1.0, 1e5),
     ];
-    let z = common::sidak_z(combos.len() * 2, 0.01);
+    let z = stats::sidak_z(combos.len() * 2, 0.01);
     for (s, t) in combos {
         let at = |x: f64, y: f64, zz: f64| json!([x * s + t, y * s + t, zz * s + t]);
         let scene = json!({
@@ -389,8 +389,8 @@ fn closed_forms_hold_at_every_scale_and_far_from_the_origin() {
                 sampler: sa,
                 ..settings(st, 64, 1)
             };
-            let (img, _) = common::render_json(&scene, &set);
-            common::assert_z(
+            let (img, _) = stats::render_json(&scene, &set);
+            stats::assert_z(
                 &format!("disk at scale {s:e}, offset {t:e}, {st:?}"),
                 &img,
                 expected,
@@ -420,7 +420,7 @@ fn contact_shadows_are_the_same_at_every_scale() {
             sampler: SamplerKind::Sobol,
             ..settings(Strategy::Mis, 32, 3)
         };
-        common::render_json(&scene, &set).0
+        stats::render_json(&scene, &set).0
     };
     let reference = render(1.0, 0.0);
     let stats = |a: &radiant::render::Snapshot, rows: std::ops::Range<usize>| {
@@ -435,7 +435,7 @@ fn contact_shadows_are_the_same_at_every_scale() {
         }
         (m / n, v / (n * n))
     };
-    let z = common::sidak_z(4 * 2, 0.01);
+    let z = stats::sidak_z(4 * 2, 0.01);
     for (s, t) in [(1e-4, 0.0), (1e5, 0.0), (1.0, 1e4), (1e-4, 1e-2)] {
         let img = render(s, t);
         for (label, rows) in [("image", 0..48usize), ("contact band", 28..36)] {

@@ -1,13 +1,11 @@
 //! Every strategy × every sampler against closed-form answers
-//! (../shared/testing.md). Each pixel of a tiny-field-of-view camera (or of a
+//! (docs/testing.md). Each pixel of a tiny-field-of-view camera (or of a
 //! symmetric furnace) is an independent estimate of the same radiance, so the
 //! mean over pixels is z-tested against the exact value, with the threshold
 //! Šidák-corrected over every case in this file. Zero-variance estimators are
 //! checked for equality instead.
 
-mod common;
-
-use common::{assert_z, render_json, sidak_z};
+use crate::common::stats::{assert_z, render_json, sidak_z};
 use radiant::render::{SamplerKind, Settings, Strategy};
 use serde_json::{json, Value};
 

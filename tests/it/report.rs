@@ -7,7 +7,7 @@
 //! independent estimate of the same radiance ρ·Le·R²/(R² + h²), so the
 //! exact image is constant.
 
-mod common;
+use crate::common::stats;
 
 use clap::Parser;
 use radiant::render::{self, PassOptions, SamplerKind, Settings, Snapshot, Strategy};
@@ -19,7 +19,7 @@ use serde_json::{json, Value};
 const TESTS: usize = 4;
 
 fn z() -> f64 {
-    common::sidak_z(TESTS, 0.01)
+    stats::sidak_z(TESTS, 0.01)
 }
 
 const RHO: f64 = 0.8;

@@ -1,6 +1,5 @@
 //! Shared helpers of the statistical tests: render a scene to a snapshot,
-//! and the z-test with a Šidák-corrected threshold (../shared/testing.md).
-#![allow(dead_code)]
+//! and the z-test with a Šidák-corrected threshold (docs/testing.md).
 
 use radiant::render::{self, NoObserver, PassOptions, Settings, Snapshot};
 use serde_json::Value;

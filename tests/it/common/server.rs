@@ -1,7 +1,5 @@
-//! Helpers shared by the server tests (included with `mod`; not a test
-//! target of its own would be nicer, but Cargo makes every tests/*.rs one:
-//! this one holds no tests).
-#![allow(dead_code)]
+//! Helpers of the server tests: a server in-process with its router, JSON
+//! requests through it, and the spec's schemas.
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};

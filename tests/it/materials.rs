@@ -2,11 +2,9 @@
 //! strategy: closed forms where a delta BSDF makes the answer exact
 //! (equality), z-tests against values computed from the material's own
 //! `eval` by quadrature or from its own `sample` by Monte Carlo otherwise
-//! (../shared/testing.md), and no NaN anywhere.
+//! (docs/testing.md), and no NaN anywhere.
 
-mod common;
-
-use common::{assert_z, pixel_mean_se, render_json, sidak_z};
+use crate::common::stats::{assert_z, pixel_mean_se, render_json, sidak_z};
 use glam::{Vec2, Vec3};
 use radiant::render::material::{Fresnel, Material};
 use radiant::render::{SamplerKind, Settings, Strategy};

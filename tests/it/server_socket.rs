@@ -1,9 +1,7 @@
 //! The streams over a real socket, read by a real HTTP client (reqwest).
 
-#[path = "server_common.rs"]
-mod common;
+use crate::common::server::*;
 
-use common::*;
 use futures::StreamExt;
 use serde_json::{json, Value};
 use std::net::SocketAddr;

@@ -1,6 +1,6 @@
 //! Convergence rates on a smooth direct-lighting case: RMSE against the exact
 //! answer over N samples falls as N^-1/2 for independent samples and clearly
-//! faster for stratified and quasi-Monte Carlo points (../shared/testing.md).
+//! faster for stratified and quasi-Monte Carlo points (docs/testing.md).
 //!
 //! The case: a Lambertian point under an unoccluded disk light, estimated by
 //! light sampling, so each sample is a smooth function of two dimensions.
@@ -8,7 +8,7 @@
 //! taken over pixels and averaged over seeds, and the slope is fitted by
 //! least squares on log RMSE against log N.
 
-mod common;
+use crate::common::stats;
 
 use radiant::render::{SamplerKind, Settings, Strategy};
 use serde_json::json;
@@ -39,7 +39,7 @@ fn slope(sampler: SamplerKind) -> f64 {
                 seed,
                 ..Settings::default()
             };
-            let (s, _) = common::render_json(&scene, &settings);
+            let (s, _) = stats::render_json(&scene, &settings);
             mse += s
                 .mean
                 .data

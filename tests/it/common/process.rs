@@ -1,0 +1,69 @@
+//! The `radiant` binary as a child process: a command with the caller's
+//! radiant environment cleared, a guard that kills the child when dropped
+//! (a failed assertion included), and `serve` started on a free port.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, ChildStdout, Command, Stdio};
+
+/// The environment variables `radiant serve` reads: cleared, so a developer's
+/// shell cannot change what a test sees.
+const ENV: [&str; 6] = [
+    "RADIANT_TOKEN",
+    "RADIANT_TOKEN_FILE",
+    "RADIANT_AUTH",
+    "RADIANT_CORS_ORIGINS",
+    "RADIANT_ADDR",
+    "RADIANT_DATA_DIR",
+];
+
+/// `radiant` with a clean environment and warnings-only logs.
+pub fn radiant() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_radiant"));
+    for v in ENV {
+        c.env_remove(v);
+    }
+    c.env("RUST_LOG", "radiant=warn");
+    c
+}
+
+/// Kills the child process when dropped.
+pub struct Reap(pub Child);
+
+impl Drop for Reap {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A running `radiant serve` and the base URL it printed
+/// (`http://127.0.0.1:PORT`).
+pub struct Serve {
+    pub child: Reap,
+    pub base: String,
+    /// The rest of its stdout, after the "listening on" line.
+    pub stdout: BufReader<ChildStdout>,
+}
+
+/// Starts `cmd` (a `radiant serve … --addr 127.0.0.1:0 …` command) and waits
+/// for its first line, "radiant: listening on URL".
+pub fn serve(mut cmd: Command) -> Serve {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("radiant serve starts");
+    let mut stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
+    let child = Reap(child);
+    let mut line = String::new();
+    stdout.read_line(&mut line).unwrap();
+    let base = line
+        .trim()
+        .strip_prefix("radiant: listening on ")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    Serve {
+        child,
+        base,
+        stdout,
+    }
+}

@@ -1,0 +1,21 @@
+//! Every integration test, as one test binary: one link of the library,
+//! tokio, axum and sqlx instead of one per file. Each module is one subject;
+//! `common/` holds what they share.
+
+mod common;
+
+mod convergence;
+mod cornell_reference;
+mod dashboard_browser;
+mod estimators;
+mod gltf;
+mod hard_cases;
+mod materials;
+mod report;
+mod serve_cli;
+mod server_api;
+mod server_auth;
+mod server_gltf;
+mod server_reports;
+mod server_restart;
+mod server_socket;
