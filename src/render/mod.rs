@@ -201,7 +201,8 @@ impl Default for PassOptions {
 pub struct Output {
     pub film: Film,
     pub progress: Progress,
-    /// True if the observer cancelled before the target was reached.
+    /// True if the observer stopped the render before it ended by itself
+    /// (its sample count reached or its time limit spent).
     pub cancelled: bool,
 }
 
@@ -339,7 +340,14 @@ fn run<S: Sampler>(
         progress.nan_samples = nan.load(Ordering::Relaxed);
         observer.on_pass(&progress, &film);
         if observer.cancelled() {
-            cancelled = target.is_some_and(|t| film.spp < t);
+            // A stop is told from an end by what ended the render: the
+            // sample count reached (or the time limit spent) is an end,
+            // whenever the observer asks to stop.
+            let spp_done = target.is_some_and(|t| film.spp >= t);
+            let time_done = settings
+                .time_limit_s
+                .is_some_and(|limit| start.elapsed().as_secs_f64() >= limit);
+            cancelled = !(spp_done || time_done);
             break;
         }
         // Size the next pass to take about pass_seconds, growing at most 2×,
