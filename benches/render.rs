@@ -192,7 +192,11 @@ fn rays_bench(c: &mut Criterion, name: &str, scene: &Scene, rays: &[Ray]) {
         })
     });
     g.bench_function("shadow/1t", |b| {
-        b.iter(|| rays.iter().filter(|r| scene.accel.occluded(r)).count())
+        b.iter(|| {
+            rays.iter()
+                .filter(|r| scene.accel.occluded(r, None))
+                .count()
+        })
     });
     g.bench_function("closest/2t", |b| {
         b.iter(|| {
@@ -211,7 +215,7 @@ fn rays_bench(c: &mut Criterion, name: &str, scene: &Scene, rays: &[Ray]) {
         b.iter(|| {
             pool2.install(|| {
                 rays.par_chunks(4096)
-                    .map(|c| c.iter().filter(|r| scene.accel.occluded(r)).count())
+                    .map(|c| c.iter().filter(|r| scene.accel.occluded(r, None)).count())
                     .sum::<usize>()
             })
         })

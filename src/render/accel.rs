@@ -292,17 +292,28 @@ impl Accel {
         (best.prim != u32::MAX).then_some(best)
     }
 
-    /// Whether anything blocks the ray before `ray.t_max`.
+    /// Whether anything but primitive `skip` (an index into the list the
+    /// accel was built from) blocks the ray before `ray.t_max`.
+    ///
+    /// A shadow ray aimed at a point on an emitter skips that emitter's
+    /// primitive: the segment meets it only at its end (it is convex, and
+    /// the point faces the ray), and testing it anyway lets the rounding of
+    /// the hit's t near the segment's end report the light as its own
+    /// occluder — most for spheres far from the point, whose t loses digits
+    /// to cancellation.
     #[inline]
-    pub fn occluded(&self, ray: &Ray) -> bool {
+    pub fn occluded(&self, ray: &Ray, skip: Option<u32>) -> bool {
         let bvh = match &self.index {
             Index::Empty => return false,
-            Index::Flat(f) => return self.flat_occluded(f, ray),
+            Index::Flat(f) => return self.flat_occluded(f, ray, skip),
             Index::Bvh(b) => b,
         };
         let tr = TriRay::new(ray);
         let oray = obvhs::ray::Ray::new(Vec3A::from(ray.o), Vec3A::from(ray.d), 0.0, ray.t_max);
         !bvh.ray_traverse_miss(oray, |_, id| {
+            if skip == Some(bvh.primitive_indices[id]) {
+                return f32::INFINITY;
+            }
             let hit = match &self.prims[id] {
                 Prim::Tri { p, .. } => tr.intersect(p, ray.t_max).is_some(),
                 prim => self.analytic(prim, ray, ray.t_max).is_some(),
@@ -393,14 +404,27 @@ impl Accel {
     }
 
     #[inline]
-    fn flat_occluded(&self, f: &Flat, ray: &Ray) -> bool {
+    fn flat_occluded(&self, f: &Flat, ray: &Ray, skip: Option<u32>) -> bool {
         let tr = TriRay::new(ray);
+        // Lanes of the skipped primitive (padding repeats a triangle, so it
+        // may fill several), found only when a chunk reports a hit.
+        let skipped = |ci: usize, mut bits: u32| {
+            let mut keep = bits;
+            while bits != 0 {
+                let l = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if skip == Some(f.lanes[ci * 8 + l]) {
+                    keep &= !(1 << l);
+                }
+            }
+            keep
+        };
         for (ci, chunk) in f.chunks.iter().enumerate() {
             let lanes = chunk.test(&tr, ray.t_max);
-            if lanes.hits != 0 {
+            if lanes.hits != 0 && skipped(ci, lanes.hits) != 0 {
                 return true;
             }
-            let mut edge = lanes.on_edge;
+            let mut edge = skipped(ci, lanes.on_edge);
             while edge != 0 {
                 let l = edge.trailing_zeros() as usize;
                 edge &= edge - 1;
@@ -412,8 +436,10 @@ impl Accel {
             }
         }
         f.analytic.iter().any(|&i| {
-            self.analytic(&self.prims[i as usize], ray, ray.t_max)
-                .is_some()
+            skip != Some(i)
+                && self
+                    .analytic(&self.prims[i as usize], ray, ray.t_max)
+                    .is_some()
         })
     }
 }

@@ -205,7 +205,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                         None => Ray::new(o, ls.wi),
                     };
                     counters.shadow_rays += 1;
-                    if !scene.occluded(&shadow) {
+                    if !scene.occluded(&shadow, ls.prim) {
                         let w = if ST == MIS && !ls.delta {
                             warp::power_heuristic(ls.pdf, bsdf.pdf(wo_l, wi_l))
                         } else {

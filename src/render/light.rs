@@ -13,7 +13,9 @@ use super::warp;
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 
-/// Where the emitting area of an area light is.
+/// Where the emitting area of an area light is, with the primitives it is
+/// in the accel (their index in the list the accel was built from), which a
+/// shadow ray aimed at it skips.
 #[derive(Clone, Debug)]
 pub enum Emitter {
     /// Triangles with a cumulative area table for choosing one.
@@ -22,9 +24,16 @@ pub enum Emitter {
         normals: Vec<Vec3>,
         cdf: Vec<f32>,
         area: f32,
+        prims: Vec<u32>,
     },
-    Sphere(Sphere),
-    Disk(Disk),
+    Sphere {
+        sphere: Sphere,
+        prim: u32,
+    },
+    Disk {
+        disk: Disk,
+        prim: u32,
+    },
 }
 
 #[derive(Clone, Debug)]
@@ -52,6 +61,9 @@ pub struct LightSample {
     /// The shadow-ray target (offset off the light's surface), or None for
     /// a direction to infinity.
     pub target: Option<Vec3>,
+    /// The primitive the target lies on, which the shadow ray must not test
+    /// (see [`crate::render::accel::Accel::occluded`]).
+    pub prim: Option<u32>,
 }
 
 pub struct Lights {
@@ -155,6 +167,7 @@ impl Light {
                     pdf: 1.0,
                     delta: true,
                     target: Some(*lp),
+                    prim: None,
                 })
             }
             Light::Environment { radiance } => {
@@ -165,15 +178,21 @@ impl Light {
                     pdf: warp::INV_4PI,
                     delta: false,
                     target: None,
+                    prim: None,
                 })
             }
             Light::Area { emitter, le } => {
-                if let Emitter::Sphere(s) = emitter {
-                    if let Some(sample) = sample_sphere_cone(s, p, u, *le) {
+                if let Emitter::Sphere { sphere: s, prim } = emitter {
+                    if s.flip && outside(s, p) {
+                        // Outside an inward-facing sphere, every point of
+                        // its front is behind its near side.
+                        return None;
+                    }
+                    if let Some(sample) = sample_sphere_cone(s, *prim, p, u, *le) {
                         return Some(sample);
                     }
                 }
-                let (y, ny, y_err) = emitter.sample_area(u);
+                let (y, ny, y_err, prim) = emitter.sample_area(u);
                 let d = y - p;
                 let dist2 = d.length_squared();
                 if dist2 == 0.0 {
@@ -194,6 +213,7 @@ impl Light {
                     pdf,
                     delta: false,
                     target: Some(spawn_origin(y, y_err, ny, -wi)),
+                    prim: Some(prim),
                 })
             }
         }
@@ -205,7 +225,7 @@ impl Light {
             Light::Point { .. } => 0.0,
             Light::Environment { .. } => warp::INV_4PI,
             Light::Area { emitter, .. } => {
-                if let Emitter::Sphere(s) = emitter {
+                if let Emitter::Sphere { sphere: s, .. } = emitter {
                     if let Some(one_minus_cos) = sphere_cone(s, p) {
                         return warp::uniform_cone_pdf(one_minus_cos);
                     }
@@ -231,21 +251,22 @@ impl Emitter {
     pub fn area(&self) -> f32 {
         match self {
             Emitter::Triangles { area, .. } => *area,
-            Emitter::Sphere(s) => s.area(),
-            Emitter::Disk(d) => d.area,
+            Emitter::Sphere { sphere, .. } => sphere.area(),
+            Emitter::Disk { disk, .. } => disk.area,
         }
     }
 
-    /// A uniformly distributed point on the emitter.
+    /// A uniformly distributed point on the emitter: the point, its front
+    /// normal, the point's error bound and the primitive it is on.
     #[inline]
-    /// Returns the point, its front normal and the point's error bound.
-    fn sample_area(&self, u: Vec2) -> (Vec3, Vec3, Vec3) {
+    fn sample_area(&self, u: Vec2) -> (Vec3, Vec3, Vec3, u32) {
         match self {
             Emitter::Triangles {
                 tris,
                 normals,
                 cdf,
                 area,
+                prims,
             } => {
                 // Choose a triangle by area, then reuse the remainder of u.x.
                 let target = u.x * area;
@@ -261,21 +282,30 @@ impl Emitter {
                 let b = warp::uniform_triangle(Vec2::new(ux, u.y));
                 let b0 = 1.0 - b.x - b.y;
                 let y = t[0] * b0 + t[1] * b.x + t[2] * b.y;
-                (y, normals[i], barycentric_error(t, b0, b.x, b.y))
+                (y, normals[i], barycentric_error(t, b0, b.x, b.y), prims[i])
             }
-            Emitter::Sphere(s) => {
+            Emitter::Sphere { sphere: s, prim } => {
                 let n = warp::uniform_sphere(u);
                 let y = s.center + n * s.radius;
                 let err = (s.center.abs() + (n * s.radius).abs()) * gamma(5);
-                (y, if s.flip { -n } else { n }, err)
+                (y, if s.flip { -n } else { n }, err, *prim)
             }
-            Emitter::Disk(d) => {
+            Emitter::Disk { disk: d, prim } => {
                 let l = warp::concentric_disk(u);
                 let local = Vec3::new(l.x, l.y, 0.0);
-                (d.point(l), d.n, affine_error(&d.to_world, local))
+                (d.point(l), d.n, affine_error(&d.to_world, local), *prim)
             }
         }
     }
+}
+
+/// Whether `p` is certainly outside the sphere: farther from its centre than
+/// the radius plus the error bound of points computed on its surface (so a
+/// shading point on the sphere itself counts as on it, not outside).
+#[inline]
+fn outside(s: &Sphere, p: Vec3) -> bool {
+    let err = 2.0 * gamma(5) * (s.center.abs().max_element() + s.radius);
+    (p - s.center).length_squared() > (s.radius + err) * (s.radius + err)
 }
 
 /// For a point outside the (outward-facing) sphere: 1 − cos θmax of the
@@ -295,8 +325,10 @@ pub fn sphere_cone(s: &Sphere, p: Vec3) -> Option<f32> {
     Some(sin2 / (1.0 + (1.0 - sin2).max(0.0).sqrt()))
 }
 
+/// A direction in the cone `s` subtends from `p` (outside it), and the near
+/// point of the sphere along it, which the segment from `p` meets first.
 #[inline]
-fn sample_sphere_cone(s: &Sphere, p: Vec3, u: Vec2, le: Vec3) -> Option<LightSample> {
+fn sample_sphere_cone(s: &Sphere, prim: u32, p: Vec3, u: Vec2, le: Vec3) -> Option<LightSample> {
     let one_minus_cos = sphere_cone(s, p)?;
     let axis = (s.center - p).normalize();
     let frame = super::geometry::Frame::new(axis);
@@ -315,5 +347,6 @@ fn sample_sphere_cone(s: &Sphere, p: Vec3, u: Vec2, le: Vec3) -> Option<LightSam
         pdf: warp::uniform_cone_pdf(one_minus_cos),
         delta: false,
         target: Some(spawn_origin(y, y_err, ny, -wi)),
+        prim: Some(prim),
     })
 }

@@ -76,9 +76,11 @@ impl Scene {
         Some(self.interaction(ray, &hit))
     }
 
+    /// Whether anything but primitive `skip` blocks the ray (see
+    /// [`Accel::occluded`]).
     #[inline]
-    pub fn occluded(&self, ray: &Ray) -> bool {
-        self.accel.occluded(ray)
+    pub fn occluded(&self, ray: &Ray, skip: Option<u32>) -> bool {
+        self.accel.occluded(ray, skip)
     }
 
     fn interaction(&self, ray: &Ray, hit: &Hit) -> Interaction {

@@ -97,18 +97,22 @@ impl Builder {
     }
 
     /// Adds triangles (world space, f64) of shape `shape`; returns the
-    /// non-degenerate ones for light sampling. `facing`, when given, is the
+    /// non-degenerate ones with their primitive index, for light sampling. `facing`, when given, is the
     /// normal each triangle's winding must agree with; the index triples
     /// point into `normals` and `uvs`.
     fn add_triangles(
         &mut self,
         shape: u32,
         tris: impl Iterator<Item = ([DVec3; 3], Option<DVec3>, Option<[u32; 3]>)>,
-    ) -> Vec<[Vec3; 3]> {
+    ) -> Vec<([Vec3; 3], u32)> {
         self.add_triangles_uv(shape, tris.map(|(p, f, n)| (p, f, n, None)))
     }
 
-    fn add_triangles_uv(&mut self, shape: u32, tris: impl Iterator<Item = Tri>) -> Vec<[Vec3; 3]> {
+    fn add_triangles_uv(
+        &mut self,
+        shape: u32,
+        tris: impl Iterator<Item = Tri>,
+    ) -> Vec<([Vec3; 3], u32)> {
         let mut kept = Vec::new();
         for (mut p, facing, mut normals, mut uvs) in tris {
             let n = (p[1] - p[0]).cross(p[2] - p[0]);
@@ -139,7 +143,7 @@ impl Builder {
                 uvs,
             });
             self.prims.push(Prim::Tri { p: pf, tri });
-            kept.push(pf);
+            kept.push((pf, self.prims.len() as u32 - 1));
         }
         kept
     }
@@ -241,7 +245,10 @@ fn normal_matrix(m: &DMat4) -> DMat3 {
     DMat3::from_mat4(*m).inverse().transpose()
 }
 
-fn emitter_from_triangles(tris: Vec<[Vec3; 3]>) -> Option<Emitter> {
+/// The emitter of the kept triangles of a shape (with their accel
+/// primitives), or None when they have no area.
+fn emitter_from_triangles(kept: Vec<([Vec3; 3], u32)>) -> Option<Emitter> {
+    let (tris, prims): (Vec<[Vec3; 3]>, Vec<u32>) = kept.into_iter().unzip();
     let mut cdf = Vec::with_capacity(tris.len());
     let mut acc = 0.0f64;
     for t in &tris {
@@ -257,6 +264,7 @@ fn emitter_from_triangles(tris: Vec<[Vec3; 3]>) -> Option<Emitter> {
         normals,
         cdf,
         area: acc as f32,
+        prims,
     })
 }
 
@@ -476,10 +484,11 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                         "radius is too small for single precision",
                     ));
                 }
+                let prim = b.prims.len() as u32;
                 b.prims.push(Prim::Sphere(b.spheres.len() as u32));
                 b.spheres.push(sphere);
                 b.sphere_shape.push(shape);
-                Some(Emitter::Sphere(sphere))
+                Some(Emitter::Sphere { sphere, prim })
             }
             ShapeDesc::Disk(_) => {
                 let aff = Affine3A::from_mat4(m.as_mat4());
@@ -494,10 +503,11 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                     let a = k as f64 / 16.0 * std::f64::consts::TAU;
                     b.extend_bounds(m.transform_point3(DVec3::new(a.cos(), a.sin(), 0.0)));
                 }
+                let prim = b.prims.len() as u32;
                 b.prims.push(Prim::Disk(b.disks.len() as u32));
                 b.disks.push(disk);
                 b.disk_shape.push(shape);
-                Some(Emitter::Disk(disk))
+                Some(Emitter::Disk { disk, prim })
             }
             ShapeDesc::Gltf(g) => {
                 let Some(root) = &limits.asset_root else {

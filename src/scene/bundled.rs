@@ -4,6 +4,10 @@
 /// (name, JSON text) of every bundled scene; the name is the file stem.
 pub const BUNDLED: &[(&str, &str)] = &[
     ("cornell-box", include_str!("../../scenes/cornell-box.json")),
+    (
+        "cornell-sphere",
+        include_str!("../../scenes/cornell-sphere.json"),
+    ),
     ("furnace", include_str!("../../scenes/furnace.json")),
     ("materials", include_str!("../../scenes/materials.json")),
     ("showcase", include_str!("../../scenes/showcase.json")),
@@ -49,14 +53,25 @@ pub struct BundledReference {
 }
 
 /// Every bundled reference (`scenes/references/`).
-pub const REFERENCES: &[BundledReference] = &[BundledReference {
-    name: "cornell-box",
-    exr: include_bytes!("../../scenes/references/cornell-box.exr"),
-    resolution: [256, 256],
-    max_depth: 7,
-    about: "Mitsuba 3.9.1 path tracer (llvm_ad_rgb), 16 896 spp, box filter; \
-            7 bounces (max_depth 7) with roulette from bounce 4",
-}];
+pub const REFERENCES: &[BundledReference] = &[
+    BundledReference {
+        name: "cornell-box",
+        exr: include_bytes!("../../scenes/references/cornell-box.exr"),
+        resolution: [256, 256],
+        max_depth: 7,
+        about: "Mitsuba 3.9.1 path tracer (llvm_ad_rgb), 16 896 spp, box filter; \
+                7 bounces (max_depth 7) with roulette from bounce 4",
+    },
+    BundledReference {
+        name: "cornell-sphere",
+        exr: include_bytes!("../../scenes/references/cornell-sphere.exr"),
+        resolution: [256, 256],
+        max_depth: 7,
+        about: "Mitsuba 3.9.1 path tracer (llvm_ad_rgb), 16 384 spp, box filter; \
+                7 bounces (max_depth 7) with roulette from bounce 4 \
+                (benches/anchors/mitsuba_reference.py)",
+    },
+];
 
 /// The bundled reference of a scene.
 pub fn bundled_reference(name: &str) -> Option<&'static BundledReference> {

@@ -67,7 +67,7 @@ fn leaving_rays_never_rehit_their_triangle() {
                 "scale {s:e}, offset {t:e}, ray {i}: re-hit its triangle"
             );
             assert!(
-                !scene.occluded(&ray),
+                !scene.occluded(&ray, None),
                 "scale {s:e}, offset {t:e}, ray {i}: shadow ray re-hit its triangle"
             );
         }
@@ -402,10 +402,11 @@ fn closed_forms_hold_at_every_scale_and_far_from_the_origin() {
 
 #[test]
 fn contact_shadows_are_the_same_at_every_scale() {
-    // A cube resting on a floor under an area light: the image (mean and
-    // the band of pixels along the contact line) agrees at scales 1e-4, 1
-    // and 1e5, and translated far from the origin, within the statistics.
-    let render = |s: f64, t: f64| {
+    // A cube resting on a floor under an area light, scaled and moved far
+    // from the origin: every 8×8 block of the image agrees with the scale-1
+    // render within the statistics (both images' own variances, independent
+    // samples, Šidák-corrected over every block, channel and placement).
+    let render = |s: f64, t: f64, seed: u64| {
         let at = |x: f64, y: f64, z: f64| json!([x * s + t, y * s + t, z * s]);
         let scene = json!({
             "camera": {"type": "perspective", "from": at(0.0, -4.0, 1.5), "to": at(0.0, 0.0, 0.3), "up": [0, 0, 1], "fov": 35, "resolution": [48, 48]},
@@ -417,36 +418,129 @@ fn contact_shadows_are_the_same_at_every_scale() {
             ]
         });
         let set = Settings {
-            sampler: SamplerKind::Sobol,
-            ..settings(Strategy::Mis, 32, 3)
+            sampler: SamplerKind::Independent,
+            seed,
+            ..settings(Strategy::Mis, 64, 3)
         };
         stats::render_json(&scene, &set).0
     };
-    let reference = render(1.0, 0.0);
-    let stats = |a: &radiant::render::Snapshot, rows: std::ops::Range<usize>| {
-        let w = a.mean.width as usize;
-        let (mut m, mut v, mut n) = (0.0f64, 0.0f64, 0.0f64);
-        for y in rows {
-            for x in 0..w {
-                m += a.mean.data[y * w + x][0] as f64;
-                v += a.variance.data[y * w + x][0] as f64;
-                n += 1.0;
-            }
-        }
-        (m / n, v / (n * n))
-    };
-    let z = stats::sidak_z(4 * 2, 0.01);
-    for (s, t) in [(1e-4, 0.0), (1e5, 0.0), (1.0, 1e4), (1e-4, 1e-2)] {
-        let img = render(s, t);
-        for (label, rows) in [("image", 0..48usize), ("contact band", 28..36)] {
-            let (ma, va) = stats(&reference, rows.clone());
-            let (mb, vb) = stats(&img, rows);
-            let se = (va + vb).sqrt();
-            assert!(
-                (ma - mb).abs() <= z * se + 1e-6,
-                "scale {s:e}, offset {t:e}, {label}: {mb:.5} vs {ma:.5} ({:.1} SE)",
-                (ma - mb).abs() / se
-            );
-        }
+    let reference = render(1.0, 0.0, 1);
+    let mut family = stats::Family::new();
+    for (s, t) in CONTACT_PLACEMENTS {
+        let img = render(s, t, 2);
+        family.compare(&format!("scale {s:e}, offset {t:e}"), &reference, &img, 8);
     }
+    eprintln!(
+        "contact shadows: {} z-tests, {:.2}% within the uncorrected 99% bound",
+        family.len(),
+        100.0 * family.share_within_99()
+    );
+    family.assert_all(0.01);
+}
+
+/// Scale and offset of the contact-shadow scene (its own size is about 5).
+const CONTACT_PLACEMENTS: [(f64, f64); 7] = [
+    (1.0, 0.0),
+    (1e-4, 0.0),
+    (1e5, 0.0),
+    (1.0, 1e3),
+    (1.0, 1e4),
+    (1e-4, 1e-2),
+    (1e3, 1e6),
+];
+
+/// The contact scene at offset `t` (scale 1), its geometry given as the
+/// renderer holds it: every corner rounded to f32 where it lies, then moved
+/// back by −t (exactly: the difference of an f32 near t and t is an f32).
+/// `t` = 0 with `snap_to` = t gives the same shapes at the origin.
+fn contact_meshes(place_at: f64, snap_to: f64, spp: u32, seed: u64) -> radiant::render::Snapshot {
+    use glam::{DMat4, DQuat, DVec3};
+    let snap = |p: DVec3| -> Value {
+        let q = (p + DVec3::new(snap_to, snap_to, 0.0)).as_vec3().as_dvec3();
+        let q = q - DVec3::new(snap_to, snap_to, 0.0) + DVec3::new(place_at, place_at, 0.0);
+        json!([q.x, q.y, q.z])
+    };
+    let quad = |m: DMat4| -> Vec<Value> {
+        [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .map(|(x, y)| snap(m.transform_point3(DVec3::new(x, y, 0.0))))
+            .to_vec()
+    };
+    let floor = quad(DMat4::from_scale(DVec3::splat(5.0)));
+    let light = quad(
+        DMat4::from_translation(DVec3::new(0.5, -0.5, 3.0))
+            * DMat4::from_quat(DQuat::from_rotation_x(std::f64::consts::PI))
+            * DMat4::from_scale(DVec3::splat(0.6)),
+    );
+    let cube_m = DMat4::from_translation(DVec3::new(0.0, 0.0, 0.5))
+        * DMat4::from_quat(DQuat::from_rotation_z(30f64.to_radians()))
+        * DMat4::from_scale(DVec3::splat(0.5));
+    let mut corners = Vec::new();
+    for i in 0..8 {
+        let c = DVec3::new(
+            if i & 1 == 0 { -1.0 } else { 1.0 },
+            if i & 2 == 0 { -1.0 } else { 1.0 },
+            if i & 4 == 0 { -1.0 } else { 1.0 },
+        );
+        corners.push(snap(cube_m.transform_point3(c)));
+    }
+    // Outward-wound faces of the corner numbering above.
+    let faces = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let tris: Vec<[u32; 3]> = faces
+        .iter()
+        .flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]])
+        .collect();
+    let cam = |x: f64, y: f64, z: f64| snap(DVec3::new(x, y, z));
+    let scene = json!({
+        "camera": {"type": "perspective", "from": cam(0.0, -4.0, 1.5), "to": cam(0.0, 0.0, 0.3), "up": [0, 0, 1], "fov": 35, "resolution": [48, 48]},
+        "materials": {"m": {"type": "diffuse", "albedo": 0.7}},
+        "shapes": [
+            {"type": "mesh", "material": "m", "positions": floor, "indices": [[0, 1, 2], [0, 2, 3]]},
+            {"type": "mesh", "material": "m", "positions": corners, "indices": tris},
+            {"type": "mesh", "emission": 4, "positions": light, "indices": [[0, 1, 2], [0, 2, 3]]}
+        ]
+    });
+    let set = Settings {
+        sampler: SamplerKind::Independent,
+        seed,
+        ..settings(Strategy::Mis, spp, 3)
+    };
+    stats::render_json(&scene, &set).0
+}
+
+#[test]
+fn far_from_the_origin_the_image_is_that_of_its_own_f32_geometry() {
+    // Moved 1e4 from the origin, the contact scene differs from its render
+    // at the origin by a little more than its noise at high sample counts
+    // (at 4096 spp: a mean z of +0.4 over its 4×4 blocks, 95% of them within
+    // the 99% bound, the image 0.05% darker): its corners are rounded to
+    // f32 there, 1e-3 apart, which makes the light 0.13% smaller and moves
+    // it by 4e-4. Rendered at the origin with exactly those rounded shapes,
+    // it agrees with the far render in every block, so what remains is
+    // f32's representation of the input, not an error the renderer makes
+    // far from the origin (ray offsets, intersections, light sampling).
+    //
+    // At 1e5 (corners 8e-3 apart) the same holds for the image as a whole,
+    // but blocks along the contact line stay 10% apart: there a ray must
+    // start 0.04 off a surface to be certain it left it (the error bound of
+    // a point at 1e5), 4% of the cube — f32's limit for robust ray offsets,
+    // left out here.
+    let mut family = stats::Family::new();
+    for t in [1e3, 1e4] {
+        let far = contact_meshes(t, t, 1024, 1);
+        let near = contact_meshes(0.0, t, 1024, 2);
+        family.compare(&format!("offset {t:e}"), &near, &far, 4);
+    }
+    eprintln!(
+        "f32 geometry: {} z-tests, {:.2}% within the uncorrected 99% bound",
+        family.len(),
+        100.0 * family.share_within_99()
+    );
+    family.assert_all(0.01);
 }

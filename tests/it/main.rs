@@ -4,13 +4,14 @@
 
 mod common;
 
+mod agreement;
 mod convergence;
-mod cornell_reference;
 mod dashboard_browser;
 mod estimators;
 mod gltf;
 mod hard_cases;
 mod materials;
+mod references;
 mod report;
 mod serve_cli;
 mod server_api;
