@@ -1,10 +1,10 @@
 //! `cargo bench`: ray casting, BVH build and the path tracer.
 //!
 //! - rays/s, closest hit and shadow (any hit), on the Cornell box (36
-//!   triangles: the flat SIMD list) and on an icosphere of 1 310 720
-//!   triangles (obvhs CWBVH), with random rays drawn as in
-//!   the Embree anchor (benches/anchors/): origins uniform in the bounding box
-//!   [-1, 1]³ scaled 1.2, directions uniform on the sphere, fixed seed;
+//!   triangles) and on an icosphere of 1 310 720 triangles, with random
+//!   rays: origins uniform in [-1.2, 1.2]³, directions uniform on the
+//!   sphere, fixed seed (`benches/rays.rs` measures the same side by side
+//!   with Embree);
 //! - the BVH build of that icosphere;
 //! - samples/s of the whole path tracer on the Cornell box at 256², 7
 //!   bounces (max_depth 7, rr_depth 4), independent and Sobol samplers.
@@ -13,6 +13,9 @@
 //! Single-threaded ray figures are on one core; "2t" splits the rays over a
 //! rayon pool of two threads.
 
+mod common;
+
+use common::{cornell, icosphere, mesh_scene, random_rays};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use glam::Vec3;
 use radiant::render::accel::{Accel, Prim};
@@ -20,146 +23,8 @@ use radiant::render::geometry::Ray;
 use radiant::render::{
     self, Film, NoObserver, PassOptions, SamplerKind, Scene, Settings, Strategy,
 };
-use radiant::scene::{MeshShape, SceneDesc, ShapeDesc};
 use rayon::prelude::*;
-use std::collections::HashMap;
 use std::time::Duration;
-
-/// SplitMix64: a fixed, dependency-free stream of uniform numbers.
-struct Rng(u64);
-impl Rng {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-/// Origins uniform in [-1.2, 1.2]³, directions uniform on the unit sphere.
-fn random_rays(n: usize, seed: u64) -> Vec<Ray> {
-    let mut rng = Rng(seed);
-    (0..n)
-        .map(|_| {
-            let mut u = [0.0f64; 5];
-            u.iter_mut().for_each(|x| *x = rng.next_f64());
-            let o = Vec3::new(
-                (-1.2 + 2.4 * u[0]) as f32,
-                (-1.2 + 2.4 * u[1]) as f32,
-                (-1.2 + 2.4 * u[2]) as f32,
-            );
-            let z = 1.0 - 2.0 * u[3];
-            let phi = 2.0 * std::f64::consts::PI * u[4];
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let d = Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
-            Ray::new(o, d)
-        })
-        .collect()
-}
-
-/// A unit icosphere subdivided `levels` times: 20·4^levels triangles.
-fn icosphere(levels: u32) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut v: Vec<[f64; 3]> = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ]
-    .into_iter()
-    .map(norm)
-    .collect();
-    let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut next = Vec::with_capacity(f.len() * 4);
-        let mut m = |a: u32, b: u32, v: &mut Vec<[f64; 3]>| {
-            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                let (p, q) = (v[a as usize], v[b as usize]);
-                v.push(norm([p[0] + q[0], p[1] + q[1], p[2] + q[2]]));
-                (v.len() - 1) as u32
-            })
-        };
-        for [a, b, c] in f {
-            let ab = m(a, b, &mut v);
-            let bc = m(b, c, &mut v);
-            let ca = m(c, a, &mut v);
-            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        f = next;
-    }
-    (v, f)
-}
-
-fn norm(p: [f64; 3]) -> [f64; 3] {
-    let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-    [p[0] / l, p[1] / l, p[2] / l]
-}
-
-fn mesh_scene(positions: Vec<[f64; 3]>, indices: Vec<[u32; 3]>) -> Scene {
-    let camera = serde_json::from_value(serde_json::json!({
-        "type": "perspective", "from": [0, 0, 3], "to": [0, 0, 0], "fov": 40, "resolution": [64, 64]
-    }))
-    .unwrap();
-    let mut materials = std::collections::BTreeMap::new();
-    materials.insert(
-        "grey".to_string(),
-        serde_json::from_value(serde_json::json!({"type": "diffuse", "albedo": 0.5})).unwrap(),
-    );
-    let desc = SceneDesc {
-        camera,
-        materials,
-        shapes: vec![ShapeDesc::Mesh(MeshShape {
-            material: Some("grey".into()),
-            emission: None,
-            positions,
-            indices,
-            normals: None,
-            transform: None,
-        })],
-        lights: vec![],
-    };
-    radiant::scene::build(&desc, &Default::default()).unwrap()
-}
-
-fn cornell() -> Scene {
-    radiant::scene::load_str(
-        radiant::scene::bundled("cornell-box").unwrap(),
-        &Default::default(),
-    )
-    .unwrap()
-}
 
 const RAYS: usize = 200_000;
 
@@ -172,15 +37,18 @@ fn rays_bench(c: &mut Criterion, name: &str, scene: &Scene, rays: &[Ray]) {
         .iter()
         .filter(|r| scene.accel.intersect(r).is_some())
         .count();
+    let st = scene.accel.stats();
     eprintln!(
-        "{name}: {} triangles, hit fraction {:.3}, flat list: {}",
+        "{name}: {} triangles, hit fraction {:.3}, {} nodes, {} leaf packs, SAH cost {:.2}",
         scene.triangle_count(),
         hits as f64 / rays.len() as f64,
-        scene.accel.is_flat()
+        st.nodes,
+        st.packs,
+        st.sah_cost
     );
     let mut g = c.benchmark_group(format!("rays/{name}"));
     // 100 samples of the slow (1M-triangle) case would take a minute alone.
-    if !scene.accel.is_flat() {
+    if scene.triangle_count() > 10_000 {
         g.sample_size(20);
     }
     g.throughput(Throughput::Elements(rays.len() as u64));
@@ -246,7 +114,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("build");
     g.sample_size(10);
     g.throughput(Throughput::Elements(tris as u64));
-    g.bench_with_input(BenchmarkId::new("cwbvh", tris), &prims, |b, prims| {
+    g.bench_with_input(BenchmarkId::new("bvh8", tris), &prims, |b, prims| {
         b.iter_batched(
             || prims.clone(),
             |p| Accel::build(p, vec![], vec![]),

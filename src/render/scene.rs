@@ -1,7 +1,7 @@
 //! The render-ready scene: immutable after it is built, shared by `Arc`
 //! between the threads of a render.
 
-use super::accel::{Accel, Hit, Prim};
+use super::accel::{Accel, Hit, PrimRef};
 use super::camera::Camera;
 use super::geometry::{affine_error, barycentric_error, gamma, Ray};
 use super::light::Lights;
@@ -84,9 +84,10 @@ impl Scene {
     }
 
     fn interaction(&self, ray: &Ray, hit: &Hit) -> Interaction {
-        match &self.accel.prims[hit.prim as usize] {
-            Prim::Tri { p, tri } => {
-                let info = &self.tris[*tri as usize];
+        match self.accel.prim(hit.prim) {
+            PrimRef::Tri { p, tri } => {
+                let p = &p;
+                let info = &self.tris[tri as usize];
                 let b0 = 1.0 - hit.b1 - hit.b2;
                 // The point from barycentrics is more accurate than o + t·d.
                 let pos = p[0] * b0 + p[1] * hit.b1 + p[2] * hit.b2;
@@ -123,8 +124,8 @@ impl Scene {
                     t: hit.t,
                 }
             }
-            Prim::Sphere(i) => {
-                let s = &self.accel.spheres[*i as usize];
+            PrimRef::Sphere(i) => {
+                let s = &self.accel.spheres[i as usize];
                 let (pos, n) = s.surface(ray.at(hit.t));
                 let n = if s.flip { -n } else { n };
                 Interaction {
@@ -133,12 +134,12 @@ impl Scene {
                     ng: n,
                     ns: n,
                     uv: Vec2::ZERO,
-                    shape: self.sphere_shape[*i as usize],
+                    shape: self.sphere_shape[i as usize],
                     t: hit.t,
                 }
             }
-            Prim::Disk(i) => {
-                let d = &self.accel.disks[*i as usize];
+            PrimRef::Disk(i) => {
+                let d = &self.accel.disks[i as usize];
                 let (pos, local) = d.project(ray.at(hit.t));
                 Interaction {
                     p: pos,
@@ -146,7 +147,7 @@ impl Scene {
                     ng: d.n,
                     ns: d.n,
                     uv: Vec2::ZERO,
-                    shape: self.disk_shape[*i as usize],
+                    shape: self.disk_shape[i as usize],
                     t: hit.t,
                 }
             }

@@ -132,8 +132,8 @@ fn mirrored_quads_keep_their_normal() {
     ))
     .unwrap();
     let scene = build(&desc, &BuildLimits::default()).unwrap();
-    for p in &scene.accel.prims {
-        if let crate::render::accel::Prim::Tri { p, .. } = p {
+    for p in scene.accel.prims() {
+        if let crate::render::accel::PrimRef::Tri { p, .. } = p {
             assert!((p[1] - p[0]).cross(p[2] - p[0]).z > 0.0);
         }
     }

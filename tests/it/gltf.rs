@@ -118,8 +118,8 @@ fn node_transforms_place_the_geometry_where_the_graph_says() {
     // The three meshes lie apart in x: box in [8, 12], the mirrored quad in
     // [-2, 2], the non-indexed quad in [18, 22].
     let mut found = std::collections::BTreeMap::new();
-    for prim in &built.accel.prims {
-        let radiant::render::accel::Prim::Tri { p, tri } = prim else {
+    for prim in built.accel.prims() {
+        let radiant::render::accel::PrimRef::Tri { p, tri } = prim else {
             continue;
         };
         let name = match p[0].x {
@@ -134,10 +134,10 @@ fn node_transforms_place_the_geometry_where_the_graph_says() {
             Vec::new(),
         ));
         for v in p {
-            e.0 = e.0.min(*v);
-            e.1 = e.1.max(*v);
+            e.0 = e.0.min(v);
+            e.1 = e.1.max(v);
         }
-        e.2.push((*p, built.tris[*tri as usize]));
+        e.2.push((p, built.tris[tri as usize]));
     }
     assert_eq!(found.len(), 3, "{:?}", found.keys());
     assert_eq!(found["box"].2.len(), 12);

@@ -1,0 +1,619 @@
+//! An eight-wide BVH: every node holds the boxes of up to eight children in
+//! structure-of-arrays form, so one ray tests all eight with a few AVX2
+//! instructions, and every leaf is a pack of up to eight triangles tested the
+//! same way (or one analytic primitive). It is collapsed from the binary BVH
+//! obvhs builds (PLOC), keeping obvhs's tree and replacing its traversal,
+//! which tests children four at a time and primitives one at a time.
+//!
+//! Collapse: a node takes its binary node's two children and keeps opening
+//! the child of largest surface area until it has eight (Wald et al.'s
+//! greedy collapse); a binary leaf (at most eight primitives, by obvhs's
+//! SAH leaf collapse) becomes one pack slot plus one slot per analytic
+//! primitive.
+
+use super::pack::{TriPack, LANES};
+use crate::render::geometry::Ray;
+use glam::Vec3;
+use obvhs::aabb::Aabb;
+use obvhs::bvh2::Bvh2;
+use std::mem::MaybeUninit;
+use wide::f32x8;
+
+/// Children of a node.
+pub const WIDTH: usize = 8;
+
+/// An unused child slot.
+const EMPTY: u32 = u32::MAX;
+/// A leaf child: the rest is the index of its first pack (with [`TWO`], of
+/// two consecutive packs), or with [`ANALYTIC`] an index into
+/// [`Bvh::analytic`].
+const LEAF: u32 = 1 << 31;
+const ANALYTIC: u32 = 1 << 30;
+const TWO: u32 = 1 << 29;
+const INDEX: u32 = TWO - 1;
+
+/// Triangles a leaf may hold: two packs. A subtree of nine to sixteen is
+/// cheaper as two packs tested one after the other than as a node of two
+/// packs (a node test, then a pack test for each child box entered, which
+/// together are nearly always more than half the parent's), and it takes a
+/// level of memory latency off the path.
+const LEAF_MAX: usize = 2 * LANES;
+
+/// A leaf the traversal reached.
+#[derive(Clone, Copy, Debug)]
+pub enum Leaf {
+    /// One or two consecutive packs of triangles: the first's index into
+    /// [`Bvh::packs`], and how many.
+    Packs(usize, usize),
+    /// An analytic primitive, by index into [`Bvh::analytic`].
+    Analytic(usize),
+}
+
+impl Leaf {
+    #[inline(always)]
+    fn of(child: u32) -> Self {
+        let i = (child & INDEX) as usize;
+        if child & ANALYTIC == 0 {
+            Leaf::Packs(i, 1 + (child & TWO != 0) as usize)
+        } else {
+            Leaf::Analytic(i)
+        }
+    }
+}
+
+/// Eight child boxes, `b[axis][0]` the minima and `b[axis][1]` the maxima,
+/// one lane per child; an empty slot's box is inverted (min +∞, max −∞) so
+/// no ray enters it.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub struct Node {
+    b: [[[f32; WIDTH]; 2]; 3],
+    child: [u32; WIDTH],
+}
+
+impl Node {
+    fn empty() -> Self {
+        Node {
+            b: [[[f32::INFINITY; WIDTH], [f32::NEG_INFINITY; WIDTH]]; 3],
+            child: [EMPTY; WIDTH],
+        }
+    }
+
+    fn set(&mut self, slot: usize, aabb: &Aabb, child: u32) {
+        for (axis, planes) in self.b.iter_mut().enumerate() {
+            planes[0][slot] = aabb.min[axis];
+            planes[1][slot] = aabb.max[axis];
+        }
+        self.child[slot] = child;
+    }
+
+    /// The box of child `slot`: (min, max).
+    fn bounds(&self, slot: usize) -> ([f32; 3], [f32; 3]) {
+        (self.b.map(|p| p[0][slot]), self.b.map(|p| p[1][slot]))
+    }
+}
+
+/// Half the surface area of a box.
+fn half_area(lo: [f32; 3], hi: [f32; 3]) -> f64 {
+    let e = [0, 1, 2].map(|a| (hi[a] - lo[a]).max(0.0) as f64);
+    e[0] * e[1] + e[1] * e[2] + e[2] * e[0]
+}
+
+/// A ray's constants for the box tests.
+#[derive(Clone, Copy)]
+pub struct BoxRay {
+    inv: [f32x8; 3],
+    /// o·(1/d), so that a plane's t is one fused multiply-add.
+    o_inv: [f32x8; 3],
+    /// 1 where the direction is negative: the maxima are the near planes.
+    near: [usize; 3],
+}
+
+impl BoxRay {
+    #[inline(always)]
+    pub fn new(ray: &Ray) -> Self {
+        // A zero component would give 0·∞ = NaN at a box face through the
+        // origin; a tiny one keeps every t finite or ±∞.
+        let inv = ray.d.to_array().map(|d| {
+            let d = if d.abs() < 1e-30 {
+                1e-30f32.copysign(d)
+            } else {
+                d
+            };
+            1.0 / d
+        });
+        let o = ray.o.to_array();
+        BoxRay {
+            inv: inv.map(f32x8::splat),
+            o_inv: [0, 1, 2].map(|k| f32x8::splat(o[k] * inv[k])),
+            near: inv.map(|i| (i < 0.0) as usize),
+        }
+    }
+
+    /// Entry distances of the eight children, and the mask of those the
+    /// ray enters within (0, t_max).
+    #[inline(always)]
+    fn test(&self, n: &Node, t_max: f32) -> (f32x8, u32) {
+        let plane = |axis: usize, side: usize| {
+            f32x8::from(n.b[axis][side]).mul_sub(self.inv[axis], self.o_inv[axis])
+        };
+        let [nx, ny, nz] = self.near;
+        // No NaN can arise (the inverse direction is finite, the planes are
+        // finite or ±∞), so max and min need not order NaNs: one
+        // instruction each.
+        let t0 = plane(0, nx)
+            .fast_max(plane(1, ny))
+            .fast_max(plane(2, nz).fast_max(f32x8::ZERO));
+        let t1 = plane(0, 1 - nx)
+            .fast_min(plane(1, 1 - ny))
+            .fast_min(plane(2, 1 - nz).fast_min(f32x8::splat(t_max)));
+        (t0, t0.simd_le(t1).to_bitmask())
+    }
+}
+
+/// The tree.
+pub struct Bvh {
+    pub nodes: Vec<Node>,
+    pub packs: Vec<TriPack>,
+    /// The primitive id of each analytic leaf.
+    pub analytic: Vec<u32>,
+}
+
+/// What the build needs to know of each primitive.
+pub struct BuildPrim {
+    pub aabb: Aabb,
+    /// The triangle's vertices, or None for an analytic primitive.
+    pub tri: Option<[Vec3; 3]>,
+}
+
+impl obvhs::Boundable for BuildPrim {
+    fn aabb(&self) -> Aabb {
+        self.aabb
+    }
+}
+
+impl Bvh {
+    /// Builds the tree over `prims` (at least one).
+    pub fn build(prims: &[BuildPrim]) -> Self {
+        // One primitive per binary leaf: the collapse below decides which
+        // subtrees become packs.
+        let params = obvhs::BvhBuildParams {
+            max_prims_per_leaf: 1,
+            ..obvhs::BvhBuildParams::fast_build()
+        };
+        let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
+        let counts = subtree_counts(&bvh2);
+        let mut out = Bvh {
+            nodes: Vec::with_capacity(prims.len() / 16 + 1),
+            packs: Vec::with_capacity(prims.len() / 6 + 1),
+            analytic: Vec::new(),
+        };
+        let c = Collapse {
+            b2: &bvh2,
+            prims,
+            counts: &counts,
+        };
+        c.node(&mut out, 0);
+        drop(bvh2);
+        out.nodes = on_huge_pages(out.nodes);
+        out.packs = on_huge_pages(out.packs);
+        out
+    }
+}
+
+/// The binary tree being collapsed, with the primitive count of every
+/// subtree.
+struct Collapse<'a> {
+    b2: &'a Bvh2,
+    prims: &'a [BuildPrim],
+    counts: &'a [u32],
+}
+
+impl Collapse<'_> {
+    fn area(&self, k: usize) -> f32 {
+        self.b2.nodes[k].aabb().half_area()
+    }
+
+    fn children(&self, k: usize) -> [usize; 2] {
+        let c = self.b2.nodes[k].first_index as usize;
+        [c, c + 1]
+    }
+
+    /// Whether binary node `k` is a leaf of the wide tree: few enough
+    /// primitives for two packs and its analytic slots.
+    fn is_leaf(&self, k: usize) -> bool {
+        self.counts[k] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
+    }
+
+    /// The primitives under binary node `k`.
+    fn prims_under(&self, k: usize, out: &mut Vec<u32>) {
+        let n = &self.b2.nodes[k];
+        if n.is_leaf() {
+            let first = n.first_index as usize;
+            out.extend_from_slice(&self.b2.primitive_indices[first..first + n.prim_count as usize]);
+        } else {
+            for c in self.children(k) {
+                self.prims_under(c, out);
+            }
+        }
+    }
+
+    /// The slots leaf `k` takes: one for its triangles, one per analytic
+    /// primitive.
+    fn leaf_slots(&self, k: usize) -> usize {
+        let mut ids = Vec::new();
+        self.prims_under(k, &mut ids);
+        let analytic = ids
+            .iter()
+            .filter(|&&p| self.prims[p as usize].tri.is_none())
+            .count();
+        analytic + (analytic < ids.len()) as usize
+    }
+
+    /// Makes a wide node from binary node `n2`; returns its index.
+    ///
+    /// It takes `n2`'s children and keeps opening the largest child too big
+    /// for a leaf (Wald et al.'s greedy collapse) while it has fewer than
+    /// eight. Leaves are never split further: a pack costs one test whether
+    /// it holds one triangle or eight, and fuller packs are less memory for
+    /// a ray to wait for.
+    fn node(&self, out: &mut Bvh, n2: usize) -> u32 {
+        let index = out.nodes.len();
+        out.nodes.push(Node::empty());
+        let mut kids: Vec<usize> = if self.b2.nodes[n2].is_leaf() {
+            vec![n2]
+        } else {
+            self.children(n2).to_vec()
+        };
+        while kids.len() < WIDTH {
+            let largest = |pred: &dyn Fn(usize) -> bool| {
+                kids.iter()
+                    .enumerate()
+                    .filter(|(_, &k)| pred(k))
+                    .max_by(|a, b| self.area(*a.1).total_cmp(&self.area(*b.1)))
+                    .map(|(i, _)| i)
+            };
+            let open = largest(&|k| !self.is_leaf(k));
+            let Some(i) = open else { break };
+            let k = kids.swap_remove(i);
+            kids.extend(self.children(k));
+        }
+        // Past eight slots (analytic primitives each take one), the leaves
+        // with the most get nodes of their own.
+        let slots: Vec<usize> = kids
+            .iter()
+            .map(|&k| {
+                if self.is_leaf(k) {
+                    self.leaf_slots(k)
+                } else {
+                    1
+                }
+            })
+            .collect();
+        let mut boxed = vec![false; kids.len()];
+        while (0..kids.len())
+            .map(|i| if boxed[i] { 1 } else { slots[i] })
+            .sum::<usize>()
+            > WIDTH
+        {
+            let worst = (0..kids.len())
+                .filter(|&i| !boxed[i])
+                .max_by_key(|&i| slots[i])
+                .unwrap();
+            boxed[worst] = true;
+        }
+        let mut slot = 0;
+        for (i, &k) in kids.iter().enumerate() {
+            if !self.is_leaf(k) {
+                let child = self.node(out, k);
+                out.nodes[index].set(slot, self.b2.nodes[k].aabb(), child);
+                slot += 1;
+            } else if boxed[i] {
+                let child = out.nodes.len() as u32;
+                out.nodes.push(Node::empty());
+                for (s, (aabb, c)) in self.leaf(out, k).into_iter().enumerate() {
+                    out.nodes[child as usize].set(s, &aabb, c);
+                }
+                out.nodes[index].set(slot, self.b2.nodes[k].aabb(), child);
+                slot += 1;
+            } else {
+                for (aabb, c) in self.leaf(out, k) {
+                    out.nodes[index].set(slot, &aabb, c);
+                    slot += 1;
+                }
+            }
+        }
+        index as u32
+    }
+
+    /// The slots of leaf `k`: a pack of its triangles, and each analytic
+    /// primitive alone.
+    fn leaf(&self, out: &mut Bvh, k: usize) -> Vec<(Aabb, u32)> {
+        let mut ids = Vec::new();
+        self.prims_under(k, &mut ids);
+        let mut slots = Vec::new();
+        let mut tris = Vec::new();
+        let mut tri_ids = Vec::new();
+        let mut tri_box = Aabb::empty();
+        for &p in &ids {
+            let bp = &self.prims[p as usize];
+            match bp.tri {
+                Some(t) => {
+                    tris.push(t);
+                    tri_ids.push(p);
+                    tri_box = tri_box.union(&bp.aabb);
+                }
+                None => {
+                    slots.push((bp.aabb, LEAF | ANALYTIC | out.analytic.len() as u32));
+                    out.analytic.push(p);
+                }
+            }
+        }
+        if !tris.is_empty() {
+            // More than a pack: two halves of the subtree's order, which
+            // keeps neighbours together.
+            let two = tris.len() > LANES;
+            let half = tris.len().div_ceil(2);
+            slots.push((
+                tri_box,
+                LEAF | if two { TWO } else { 0 } | out.packs.len() as u32,
+            ));
+            let n = if two { half } else { LANES };
+            for (t, ids) in tris.chunks(n).zip(tri_ids.chunks(n)) {
+                out.packs.push(TriPack::new(t, ids));
+            }
+        }
+        slots
+    }
+}
+
+/// The primitive count under every node of a binary tree.
+fn subtree_counts(b2: &Bvh2) -> Vec<u32> {
+    let mut counts = vec![0u32; b2.nodes.len()];
+    // Children come after their parent in obvhs's node order, so one pass
+    // from the back sees every child before its parent.
+    if b2.children_are_ordered_after_parents {
+        for k in (0..b2.nodes.len()).rev() {
+            let n = &b2.nodes[k];
+            counts[k] = if n.is_leaf() {
+                n.prim_count
+            } else {
+                counts[n.first_index as usize] + counts[n.first_index as usize + 1]
+            };
+        }
+    } else {
+        fn visit(b2: &Bvh2, k: usize, counts: &mut [u32]) -> u32 {
+            let n = &b2.nodes[k];
+            let c = if n.is_leaf() {
+                n.prim_count
+            } else {
+                let f = n.first_index as usize;
+                visit(b2, f, counts) + visit(b2, f + 1, counts)
+            };
+            counts[k] = c;
+            c
+        }
+        if !b2.nodes.is_empty() {
+            visit(b2, 0, &mut counts);
+        }
+    }
+    counts
+}
+
+impl Bvh {
+    /// The closest hit: `leaf(leaf, t_max)` tests a leaf and returns the new
+    /// closest distance if it found a hit nearer than `t_max` (recording it
+    /// itself).
+    #[inline(always)]
+    pub fn closest(&self, ray: &Ray, mut leaf: impl FnMut(Leaf, f32) -> Option<f32>) {
+        let br = BoxRay::new(ray);
+        let mut t_best = ray.t_max;
+        let mut stack = Stack::new();
+        let mut current = 0u32;
+        loop {
+            if current & LEAF == 0 {
+                let node = &self.nodes[current as usize];
+                let (t0, mut mask) = br.test(node, t_best);
+                // Nearest first: the rest are pushed far to near.
+                let t0 = t0.to_array();
+                let mut near = [(0.0f32, 0u32); WIDTH];
+                let mut n = 0;
+                while mask != 0 {
+                    let i = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let e = (t0[i], node.child[i]);
+                    let mut j = n;
+                    while j > 0 && near[j - 1].0 < e.0 {
+                        near[j] = near[j - 1];
+                        j -= 1;
+                    }
+                    near[j] = e;
+                    n += 1;
+                }
+                if n > 0 {
+                    for &e in &near[..n - 1] {
+                        self.prefetch(e.1);
+                        stack.push(e);
+                    }
+                    current = near[n - 1].1;
+                    continue;
+                }
+            } else {
+                if let Some(t) = leaf(Leaf::of(current), t_best) {
+                    t_best = t;
+                }
+            }
+            // Next: the nearest pushed child still in front of the hit.
+            loop {
+                match stack.pop() {
+                    None => return,
+                    Some((t, c)) if t < t_best => {
+                        current = c;
+                        break;
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+    }
+
+    /// Whether any leaf reports a hit: `leaf(leaf)` tests one within the
+    /// ray's extent. Children are visited nearest first, as for the closest
+    /// hit: an occluder is most likely where the ray enters first, and
+    /// finding it early ends the search.
+    #[inline(always)]
+    pub fn any(&self, ray: &Ray, mut leaf: impl FnMut(Leaf) -> bool) -> bool {
+        let mut found = false;
+        self.closest(ray, |l, _| {
+            if leaf(l) {
+                found = true;
+                // Nothing is nearer than 0: every remaining box is closed.
+                Some(0.0)
+            } else {
+                None
+            }
+        });
+        found
+    }
+
+    /// Starts fetching a child's memory: the children a ray enters after the
+    /// nearest arrive while that one is being searched.
+    #[inline(always)]
+    fn prefetch(&self, child: u32) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let (ptr, size) = if child & LEAF == 0 {
+                let p = self.nodes.as_ptr().wrapping_add(child as usize);
+                (p as *const i8, std::mem::size_of::<Node>())
+            } else if child & ANALYTIC == 0 {
+                let p = self.packs.as_ptr().wrapping_add((child & INDEX) as usize);
+                (p as *const i8, std::mem::size_of::<TriPack>())
+            } else {
+                return;
+            };
+            let mut off = 0;
+            while off < size {
+                // SAFETY: a prefetch never faults, whatever the address.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr.wrapping_add(off)) };
+                off += 64;
+            }
+        }
+    }
+
+    /// Bytes held by nodes and packs.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>()
+            + self.packs.len() * std::mem::size_of::<TriPack>()
+            + self.analytic.len() * 4
+    }
+
+    /// The expected cost of a random ray by the surface area heuristic, in
+    /// box tests (a node test counts 1, a leaf test 1): Σ over nodes and
+    /// leaves of their area over the root's. What the build minimizes, and a
+    /// measure of the tree that does not depend on the machine.
+    pub fn sah_cost(&self) -> f64 {
+        let Some(root) = self.nodes.first() else {
+            return 0.0;
+        };
+        fn used(n: &Node) -> impl Iterator<Item = usize> + '_ {
+            (0..WIDTH).filter(move |&s| n.child[s] != EMPTY)
+        }
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for slot in used(root) {
+            let (a, b) = root.bounds(slot);
+            for k in 0..3 {
+                lo[k] = lo[k].min(a[k]);
+                hi[k] = hi[k].max(b[k]);
+            }
+        }
+        let root_area = half_area(lo, hi);
+        if root_area <= 0.0 {
+            return 0.0;
+        }
+        let children: f64 = self
+            .nodes
+            .iter()
+            .flat_map(|n| used(n).map(|slot| n.bounds(slot)))
+            .map(|(a, b)| half_area(a, b))
+            .sum();
+        1.0 + children / root_area
+    }
+}
+
+/// A traversal stack on the machine stack: deep enough for any tree obvhs
+/// builds (each level pushes at most seven entries), growing onto the heap
+/// past that rather than failing.
+struct Stack {
+    items: [MaybeUninit<(f32, u32)>; 96],
+    len: usize,
+    spill: Vec<(f32, u32)>,
+}
+
+impl Stack {
+    #[inline(always)]
+    fn new() -> Self {
+        Stack {
+            items: [MaybeUninit::uninit(); 96],
+            len: 0,
+            spill: Vec::new(),
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, e: (f32, u32)) {
+        if self.len < self.items.len() {
+            self.items[self.len] = MaybeUninit::new(e);
+            self.len += 1;
+        } else {
+            self.spill.push(e);
+        }
+    }
+
+    #[inline(always)]
+    fn pop(&mut self) -> Option<(f32, u32)> {
+        if let Some(e) = self.spill.pop() {
+            return Some(e);
+        }
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        // SAFETY: entries below `len` were written by `push`.
+        Some(unsafe { self.items[self.len].assume_init() })
+    }
+}
+
+/// The vector moved into memory the kernel is asked to back with 2 MiB
+/// pages (transparent huge pages, where they are on `madvise`): a ray through
+/// a tree of a million triangles touches a dozen places far apart, and on
+/// 4 KiB pages each of them is also a TLB miss.
+fn on_huge_pages<T: Copy>(v: Vec<T>) -> Vec<T> {
+    const HUGE: usize = 2 << 20;
+    let bytes = std::mem::size_of_val(&v[..]);
+    if bytes < 2 * HUGE {
+        return v;
+    }
+    // Room for the data from a 2 MiB boundary on.
+    let extra = HUGE.div_ceil(std::mem::size_of::<T>());
+    let mut out: Vec<T> = Vec::with_capacity(v.len() + extra);
+    #[cfg(target_os = "linux")]
+    {
+        let start = out.as_ptr() as usize;
+        let aligned = start.next_multiple_of(HUGE);
+        let end = (start + out.capacity() * std::mem::size_of::<T>()) / HUGE * HUGE;
+        if end > aligned {
+            // SAFETY: the range lies inside `out`'s allocation, not yet
+            // touched; madvise only changes how the kernel backs it.
+            unsafe {
+                libc::madvise(
+                    aligned as *mut libc::c_void,
+                    end - aligned,
+                    libc::MADV_HUGEPAGE,
+                );
+            }
+        }
+    }
+    out.extend_from_slice(&v);
+    out
+}

@@ -1,0 +1,462 @@
+//! The acceleration structure, with closest-hit and shadow (any-hit)
+//! queries over every primitive — triangles and the analytic spheres and
+//! disks — in one eight-wide BVH ([`bvh`]): eight child boxes per node and
+//! up to eight triangles per leaf ([`pack`]), each tested against a ray in
+//! one AVX2 pass. A Cornell box is a root and a few leaves; a million
+//! triangles are the same structure, deeper.
+//!
+//! Every triangle test is the watertight one of Woop, Benthin and Wald
+//! (2013), lane by lane the arithmetic of [`TriRay::intersect`], so no ray
+//! slips through a shared edge or vertex.
+
+mod bvh;
+mod pack;
+
+pub use bvh::WIDTH;
+pub use pack::LANES;
+
+use super::geometry::Ray;
+use super::shape::{Disk, Sphere, TriRay};
+use bvh::{BuildPrim, Bvh, Leaf};
+use glam::{Vec3, Vec3A};
+use obvhs::aabb::Aabb;
+
+/// One primitive as the scene builder hands it over.
+#[derive(Clone, Copy, Debug)]
+pub enum Prim {
+    /// A triangle's vertices and its global triangle id.
+    Tri { p: [Vec3; 3], tri: u32 },
+    /// Index into the sphere list.
+    Sphere(u32),
+    /// Index into the disk list.
+    Disk(u32),
+}
+
+/// What a primitive is, without its vertices (which live in the tree's
+/// leaves): what a hit refers to.
+#[derive(Clone, Copy, Debug)]
+pub enum PrimRef {
+    Tri { p: [Vec3; 3], tri: u32 },
+    Sphere(u32),
+    Disk(u32),
+}
+
+/// What a closest-hit query found.
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    pub t: f32,
+    /// The primitive: its index in the list the accel was built from.
+    pub prim: u32,
+    /// Barycentrics of the triangle's second and third vertex.
+    pub b1: f32,
+    pub b2: f32,
+}
+
+/// Where each primitive is: a triangle's pack lane (pack · 8 + lane) and its
+/// triangle id, or an analytic primitive.
+#[derive(Clone, Copy, Debug)]
+enum Slot {
+    Tri { lane: u32, tri: u32 },
+    Sphere(u32),
+    Disk(u32),
+}
+
+pub struct Accel {
+    bvh: Option<Bvh>,
+    slots: Vec<Slot>,
+    pub spheres: Vec<Sphere>,
+    pub disks: Vec<Disk>,
+}
+
+impl Accel {
+    /// Builds the BVH over `prims` (spheres and disks referenced by index).
+    pub fn build(prims: Vec<Prim>, spheres: Vec<Sphere>, disks: Vec<Disk>) -> Self {
+        let mut slots: Vec<Slot> = prims
+            .iter()
+            .map(|p| match *p {
+                Prim::Tri { tri, .. } => Slot::Tri { lane: 0, tri },
+                Prim::Sphere(i) => Slot::Sphere(i),
+                Prim::Disk(i) => Slot::Disk(i),
+            })
+            .collect();
+        if prims.is_empty() {
+            return Accel {
+                bvh: None,
+                slots,
+                spheres,
+                disks,
+            };
+        }
+        let build: Vec<BuildPrim> = prims
+            .iter()
+            .map(|p| BuildPrim {
+                aabb: padded(prim_aabb(p, &spheres, &disks)),
+                tri: match p {
+                    Prim::Tri { p, .. } => Some(*p),
+                    _ => None,
+                },
+            })
+            .collect();
+        drop(prims);
+        let bvh = Bvh::build(&build);
+        for (pack, ids) in bvh.packs.iter().map(|p| &p.ids).enumerate() {
+            for (l, &id) in ids.iter().enumerate() {
+                if let Slot::Tri { lane, .. } = &mut slots[id as usize] {
+                    *lane = (pack * LANES + l) as u32;
+                }
+            }
+        }
+        Accel {
+            bvh: Some(bvh),
+            slots,
+            spheres,
+            disks,
+        }
+    }
+
+    /// What primitive `prim` (an index into the list the accel was built
+    /// from) is, with a triangle's vertices.
+    #[inline]
+    pub fn prim(&self, prim: u32) -> PrimRef {
+        match self.slots[prim as usize] {
+            Slot::Tri { lane, tri } => {
+                let bvh = self.bvh.as_ref().expect("a triangle means a tree");
+                let l = lane as usize;
+                PrimRef::Tri {
+                    p: bvh.packs[l / LANES].triangle(l % LANES),
+                    tri,
+                }
+            }
+            Slot::Sphere(i) => PrimRef::Sphere(i),
+            Slot::Disk(i) => PrimRef::Disk(i),
+        }
+    }
+
+    /// Every primitive, in the order the accel was built from.
+    pub fn prims(&self) -> impl Iterator<Item = PrimRef> + '_ {
+        (0..self.slots.len() as u32).map(|i| self.prim(i))
+    }
+
+    /// The number of primitives.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// The closest hit along the ray, if any.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        let bvh = self.bvh.as_ref()?;
+        let tr = TriRay::new(ray);
+        let mut best = Hit {
+            t: ray.t_max,
+            prim: u32::MAX,
+            b1: 0.0,
+            b2: 0.0,
+        };
+        bvh.closest(ray, |leaf, t_max| match leaf {
+            Leaf::Packs(first, count) => {
+                let mut found = None;
+                for pack in first..first + count {
+                    let t_max = found.unwrap_or(t_max);
+                    let lanes = bvh.packs[pack].test(&tr, t_max);
+                    let ids = &bvh.packs[pack].ids;
+                    let mut hits = lanes.hits;
+                    while hits != 0 {
+                        let l = hits.trailing_zeros() as usize;
+                        hits &= hits - 1;
+                        if lanes.t[l] < best.t {
+                            best = Hit {
+                                t: lanes.t[l],
+                                prim: ids[l],
+                                b1: lanes.b1[l],
+                                b2: lanes.b2[l],
+                            };
+                            found = Some(best.t);
+                        }
+                    }
+                    // Exactly on an edge in f32: the scalar test decides in f64.
+                    let mut edge = lanes.on_edge;
+                    while edge != 0 {
+                        let l = edge.trailing_zeros() as usize;
+                        edge &= edge - 1;
+                        let p = bvh.packs[pack].triangle(l);
+                        if let Some((t, b1, b2)) = tr.intersect(&p, best.t) {
+                            best = Hit {
+                                t,
+                                prim: ids[l],
+                                b1,
+                                b2,
+                            };
+                            found = Some(t);
+                        }
+                    }
+                }
+                found
+            }
+            Leaf::Analytic(i) => {
+                let prim = bvh.analytic[i];
+                let t = self.analytic(prim, ray, t_max)?;
+                best = Hit {
+                    t,
+                    prim,
+                    b1: 0.0,
+                    b2: 0.0,
+                };
+                Some(t)
+            }
+        });
+        (best.prim != u32::MAX).then_some(best)
+    }
+
+    /// Whether anything but primitive `skip` (an index into the list the
+    /// accel was built from) blocks the ray before `ray.t_max`.
+    ///
+    /// A shadow ray aimed at a point on an emitter skips that emitter's
+    /// primitive: the segment meets it only at its end (it is convex, and
+    /// the point faces the ray), and testing it anyway lets the rounding of
+    /// the hit's t near the segment's end report the light as its own
+    /// occluder — most for spheres far from the point, whose t loses digits
+    /// to cancellation.
+    #[inline]
+    pub fn occluded(&self, ray: &Ray, skip: Option<u32>) -> bool {
+        let Some(bvh) = self.bvh.as_ref() else {
+            return false;
+        };
+        let tr = TriRay::new(ray);
+        bvh.any(ray, |leaf| match leaf {
+            Leaf::Packs(first, count) => (first..first + count).any(|pack| {
+                let lanes = bvh.packs[pack].test(&tr, ray.t_max);
+                let ids = &bvh.packs[pack].ids;
+                // The skipped primitive may fill several lanes (a pack
+                // repeats its last triangle); only hits are checked for it.
+                let keep = |mut bits: u32| {
+                    let mut out = bits;
+                    while bits != 0 {
+                        let l = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        if skip == Some(ids[l]) {
+                            out &= !(1 << l);
+                        }
+                    }
+                    out
+                };
+                if lanes.hits != 0 && keep(lanes.hits) != 0 {
+                    return true;
+                }
+                let mut edge = keep(lanes.on_edge);
+                while edge != 0 {
+                    let l = edge.trailing_zeros() as usize;
+                    edge &= edge - 1;
+                    if tr
+                        .intersect(&bvh.packs[pack].triangle(l), ray.t_max)
+                        .is_some()
+                    {
+                        return true;
+                    }
+                }
+                false
+            }),
+            Leaf::Analytic(i) => {
+                let prim = bvh.analytic[i];
+                skip != Some(prim) && self.analytic(prim, ray, ray.t_max).is_some()
+            }
+        })
+    }
+
+    #[inline]
+    fn analytic(&self, prim: u32, ray: &Ray, t_max: f32) -> Option<f32> {
+        let r = Ray { t_max, ..*ray };
+        match self.slots[prim as usize] {
+            Slot::Sphere(i) => self.spheres[i as usize].intersect(&r),
+            Slot::Disk(i) => self.disks[i as usize].intersect(&r),
+            Slot::Tri { .. } => None,
+        }
+    }
+
+    /// Bytes held by the tree and the primitive table.
+    pub fn memory_bytes(&self) -> usize {
+        self.bvh.as_ref().map_or(0, Bvh::memory_bytes)
+            + self.slots.len() * std::mem::size_of::<Slot>()
+    }
+
+    /// What the tree looks like: node and leaf counts, and its expected cost
+    /// per random ray by the surface area heuristic.
+    pub fn stats(&self) -> AccelStats {
+        match &self.bvh {
+            None => AccelStats::default(),
+            Some(b) => AccelStats {
+                nodes: b.nodes.len(),
+                packs: b.packs.len(),
+                sah_cost: b.sah_cost(),
+            },
+        }
+    }
+}
+
+/// A description of the tree (see [`Accel::stats`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AccelStats {
+    pub nodes: usize,
+    pub packs: usize,
+    /// Σ over nodes and leaves of area / root area: the expected number of
+    /// node and leaf tests of a ray that crosses the scene at random.
+    pub sah_cost: f64,
+}
+
+/// The box grown by a few ulps of its coordinates: the slab test is not
+/// conservative, and a ray through a shared edge or vertex must not be culled
+/// by the rounding of a box exactly through it.
+fn padded(b: Aabb) -> Aabb {
+    let m = b.min.abs().max(b.max.abs()).max_element();
+    let pad = Vec3A::splat(m * 1e-6 + f32::MIN_POSITIVE);
+    Aabb::new(b.min - pad, b.max + pad)
+}
+
+fn prim_aabb(p: &Prim, spheres: &[Sphere], disks: &[Disk]) -> Aabb {
+    match p {
+        Prim::Tri { p, .. } => {
+            let mut b = Aabb::from_point(p[0].into());
+            b.extend(p[1].into());
+            b.extend(p[2].into());
+            b
+        }
+        Prim::Sphere(i) => {
+            let s = &spheres[*i as usize];
+            let r = Vec3A::splat(s.radius);
+            Aabb::new(Vec3A::from(s.center) - r, Vec3A::from(s.center) + r)
+        }
+        Prim::Disk(i) => {
+            let d = &disks[*i as usize];
+            let m = d.to_world.matrix3;
+            // Half-extent of an ellipse along each axis: |row of [X Y]|.
+            let ext = Vec3A::new(
+                Vec3::new(m.x_axis.x, m.y_axis.x, 0.0).length(),
+                Vec3::new(m.x_axis.y, m.y_axis.y, 0.0).length(),
+                Vec3::new(m.x_axis.z, m.y_axis.z, 0.0).length(),
+            );
+            let c = d.to_world.translation;
+            Aabb::new(c - ext, c + ext)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::sampler::Pcg;
+
+    fn v(rng: &mut Pcg, s: f32) -> Vec3 {
+        Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 * s - s
+    }
+
+    /// A soup of triangles (small and large, so leaves of one and of two
+    /// packs both occur), spheres and disks.
+    fn soup() -> (Vec<Prim>, Vec<Sphere>, Vec<Disk>) {
+        let mut rng = Pcg::new(7);
+        let mut prims = Vec::new();
+        for i in 0..3000 {
+            let c = v(&mut rng, 4.0);
+            let size = if i % 10 == 0 { 1.5 } else { 0.15 };
+            let p = [c, c + v(&mut rng, size), c + v(&mut rng, size)];
+            prims.push(Prim::Tri { p, tri: i });
+        }
+        let mut spheres = Vec::new();
+        let mut disks = Vec::new();
+        for i in 0..6 {
+            spheres.push(Sphere {
+                center: v(&mut rng, 3.0),
+                radius: 0.2 + 0.1 * i as f32,
+                flip: false,
+            });
+            prims.push(Prim::Sphere(i));
+            let m = glam::Affine3A::from_scale_rotation_translation(
+                Vec3::splat(0.4),
+                glam::Quat::from_rotation_x(i as f32),
+                v(&mut rng, 3.0),
+            );
+            disks.push(Disk::new(m));
+            prims.push(Prim::Disk(i));
+        }
+        (prims, spheres, disks)
+    }
+
+    /// The closest hit by testing every primitive.
+    fn brute(
+        prims: &[Prim],
+        spheres: &[Sphere],
+        disks: &[Disk],
+        ray: &Ray,
+        skip: Option<u32>,
+    ) -> Option<(f32, u32)> {
+        let tr = TriRay::new(ray);
+        let mut best: Option<(f32, u32)> = None;
+        for (id, p) in prims.iter().enumerate() {
+            if skip == Some(id as u32) {
+                continue;
+            }
+            let t_max = best.map_or(ray.t_max, |b| b.0);
+            let t = match p {
+                Prim::Tri { p, .. } => tr.intersect(p, t_max).map(|h| h.0),
+                Prim::Sphere(i) => spheres[*i as usize].intersect(&Ray { t_max, ..*ray }),
+                Prim::Disk(i) => disks[*i as usize].intersect(&Ray { t_max, ..*ray }),
+            };
+            if let Some(t) = t {
+                best = Some((t, id as u32));
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn the_tree_finds_what_testing_every_primitive_finds() {
+        let (prims, spheres, disks) = soup();
+        let accel = Accel::build(prims.clone(), spheres.clone(), disks.clone());
+        let st = accel.stats();
+        assert!(st.nodes > 1 && st.packs > 300, "{st:?}");
+        let mut rng = Pcg::new(9);
+        let mut hits = 0;
+        for i in 0..20_000 {
+            let o = v(&mut rng, 5.0);
+            let mut ray = Ray::new(o, v(&mut rng, 1.0));
+            if i % 3 == 0 {
+                ray.t_max = 2.0;
+            }
+            let want = brute(&prims, &spheres, &disks, &ray, None);
+            let got = accel.intersect(&ray).map(|h| (h.t, h.prim));
+            assert_eq!(got, want, "ray {i}: {ray:?}");
+            assert_eq!(accel.occluded(&ray, None), want.is_some(), "ray {i}");
+            if let Some((_, prim)) = want {
+                hits += 1;
+                // Skipping the nearest primitive leaves whatever is behind it.
+                let behind = brute(&prims, &spheres, &disks, &ray, Some(prim));
+                assert_eq!(
+                    accel.occluded(&ray, Some(prim)),
+                    behind.is_some(),
+                    "ray {i}"
+                );
+            }
+        }
+        assert!(hits > 5000, "the rays must hit often: {hits}");
+    }
+
+    #[test]
+    fn a_hit_gives_back_its_primitive() {
+        let (prims, spheres, disks) = soup();
+        let accel = Accel::build(prims.clone(), spheres, disks);
+        for (id, p) in prims.iter().enumerate() {
+            match (p, accel.prim(id as u32)) {
+                (Prim::Tri { p, tri }, PrimRef::Tri { p: q, tri: t }) => {
+                    assert_eq!((*p, *tri), (q, t));
+                }
+                (Prim::Sphere(a), PrimRef::Sphere(b)) | (Prim::Disk(a), PrimRef::Disk(b)) => {
+                    assert_eq!(*a, b);
+                }
+                (a, b) => panic!("primitive {id}: {a:?} came back as {b:?}"),
+            }
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! Eight triangles side by side (structure of arrays), tested against one
+//! ray at once with the watertight test of [`TriRay::intersect`], lane by
+//! lane the same arithmetic, so a pack finds exactly the hits the scalar
+//! test finds.
+
+use crate::render::shape::{delta_t, TriRay};
+use glam::Vec3;
+use wide::f32x8;
+
+/// Triangles per pack: the lanes of one AVX2 register.
+pub const LANES: usize = 8;
+
+/// Up to eight triangles: `v[vertex][axis]`, one lane each, and the
+/// primitive id of each lane (its index in the list the accel was built
+/// from). A pack of fewer repeats its last triangle in the spare lanes (the
+/// same hits again). 320 bytes, five cache lines: the ids share the last
+/// line with the vertices, so a hit's id costs no further memory access.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub struct TriPack {
+    pub v: [[f32x8; 3]; 3],
+    pub ids: [u32; LANES],
+}
+
+/// What one pack test found, per lane.
+pub struct LaneHits {
+    /// Lanes hit with 0 < t < t_max.
+    pub hits: u32,
+    /// Lanes with an edge function exactly zero in f32, left to the scalar
+    /// test (which decides them in f64).
+    pub on_edge: u32,
+    pub t: [f32; LANES],
+    pub b1: [f32; LANES],
+    pub b2: [f32; LANES],
+}
+
+impl TriPack {
+    /// A pack of `tris` (one to eight) with their primitive ids.
+    pub fn new(tris: &[[Vec3; 3]], ids: &[u32]) -> Self {
+        debug_assert!(!tris.is_empty() && tris.len() <= LANES && ids.len() == tris.len());
+        let mut arr = [[[0.0f32; LANES]; 3]; 3];
+        for l in 0..LANES {
+            let p = tris[l.min(tris.len() - 1)];
+            for (vtx, q) in p.iter().enumerate() {
+                arr[vtx][0][l] = q.x;
+                arr[vtx][1][l] = q.y;
+                arr[vtx][2][l] = q.z;
+            }
+        }
+        TriPack {
+            v: arr.map(|vtx| vtx.map(f32x8::from)),
+            ids: std::array::from_fn(|l| ids[l.min(ids.len() - 1)]),
+        }
+    }
+
+    /// The vertices of lane `l`.
+    #[inline]
+    pub fn triangle(&self, l: usize) -> [Vec3; 3] {
+        self.v.map(|vtx| {
+            let [x, y, z] = vtx.map(|c| c.as_array()[l]);
+            Vec3::new(x, y, z)
+        })
+    }
+
+    /// The watertight test of every lane against one ray.
+    #[inline(always)]
+    pub fn test(&self, tr: &TriRay, t_max: f32) -> LaneHits {
+        let [kx, ky, kz] = tr.k;
+        let (ox, oy, oz) = (
+            f32x8::splat(tr.o[kx]),
+            f32x8::splat(tr.o[ky]),
+            f32x8::splat(tr.o[kz]),
+        );
+        let (sx, sy, sz) = (
+            f32x8::splat(tr.s.x),
+            f32x8::splat(tr.s.y),
+            f32x8::splat(tr.s.z),
+        );
+        let rel = |v: &[f32x8; 3]| {
+            let (x, y, z) = (v[kx] - ox, v[ky] - oy, v[kz] - oz);
+            (x - sx * z, y - sy * z, sz * z)
+        };
+        let (ax, ay, az) = rel(&self.v[0]);
+        let (bx, by, bz) = rel(&self.v[1]);
+        let (cx, cy, cz) = rel(&self.v[2]);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let zero = f32x8::ZERO;
+        let on_edge = u.simd_eq(zero) | v.simd_eq(zero) | w.simd_eq(zero);
+        let neg = u.simd_lt(zero) | v.simd_lt(zero) | w.simd_lt(zero);
+        let pos = u.simd_gt(zero) | v.simd_gt(zero) | w.simd_gt(zero);
+        let outside = neg & pos;
+        let edge_bits = on_edge.to_bitmask() & !outside.to_bitmask();
+        // All three edge functions nonzero and of one sign (so det ≠ 0).
+        let inside = !outside & !on_edge;
+        let mut out = LaneHits {
+            hits: 0,
+            on_edge: edge_bits,
+            t: [0.0; LANES],
+            b1: [0.0; LANES],
+            b2: [0.0; LANES],
+        };
+        // Most packs hold no triangle the ray passes through: stop before
+        // the division and the error bound.
+        if inside.to_bitmask() == 0 {
+            return out;
+        }
+        let det = u + v + w;
+        let t = (u * az + v * bz + w * cz) / det;
+        // Every value is finite (finite vertices and ray), so the maxima
+        // need no NaN ordering.
+        let dt = delta_t(
+            ax.abs().fast_max(bx.abs()).fast_max(cx.abs()),
+            ay.abs().fast_max(by.abs()).fast_max(cy.abs()),
+            az.abs().fast_max(bz.abs()).fast_max(cz.abs()),
+            u.abs().fast_max(v.abs()).fast_max(w.abs()),
+            det.abs(),
+        );
+        let ok = inside & t.simd_gt(dt) & t.simd_lt(f32x8::splat(t_max));
+        out.hits = ok.to_bitmask();
+        if out.hits != 0 {
+            out.t = t.to_array();
+            out.b1 = (v / det).to_array();
+            out.b2 = (w / det).to_array();
+        }
+        out
+    }
+}
