@@ -151,8 +151,18 @@ impl BoxRay {
     }
 }
 
+/// Scenes with at most this many triangles and analytic primitives have no
+/// tree: every pack and primitive is tested, in order. A few dozen triangles
+/// (a Cornell box) fill a handful of packs whose boxes nearly every ray
+/// enters anyway, so box tests and ordering would cost more than they cull.
+pub const FLAT_MAX_TRIANGLES: usize = 64;
+pub const FLAT_MAX_ANALYTIC: usize = 4;
+
 /// The tree.
 pub struct Bvh {
+    /// No nodes: test every pack and analytic primitive (see
+    /// [`FLAT_MAX_TRIANGLES`]).
+    flat: bool,
     pub nodes: Vec<Node>,
     pub packs: Vec<TriPack>,
     /// The primitive id of each analytic leaf.
@@ -173,8 +183,13 @@ impl obvhs::Boundable for BuildPrim {
 }
 
 impl Bvh {
-    /// Builds the tree over `prims` (at least one).
+    /// Builds the tree over `prims` (at least one), or the flat list when
+    /// they are few.
     pub fn build(prims: &[BuildPrim]) -> Self {
+        let tris = prims.iter().filter(|p| p.tri.is_some()).count();
+        if tris <= FLAT_MAX_TRIANGLES && prims.len() - tris <= FLAT_MAX_ANALYTIC {
+            return Self::flat(prims);
+        }
         // One primitive per binary leaf: the collapse below decides which
         // subtrees become packs.
         let params = obvhs::BvhBuildParams {
@@ -184,6 +199,7 @@ impl Bvh {
         let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
         let counts = subtree_counts(&bvh2);
         let mut out = Bvh {
+            flat: false,
             nodes: Vec::with_capacity(prims.len() / 16 + 1),
             packs: Vec::with_capacity(prims.len() / 6 + 1),
             analytic: Vec::new(),
@@ -198,6 +214,33 @@ impl Bvh {
         out.nodes = on_huge_pages(out.nodes);
         out.packs = on_huge_pages(out.packs);
         out
+    }
+}
+
+impl Bvh {
+    /// Every triangle in packs in the order given (the builder gives a
+    /// shape's triangles together), and the analytic primitives.
+    fn flat(prims: &[BuildPrim]) -> Self {
+        let (mut tris, mut ids, mut analytic) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, p) in prims.iter().enumerate() {
+            match p.tri {
+                Some(t) => {
+                    tris.push(t);
+                    ids.push(i as u32);
+                }
+                None => analytic.push(i as u32),
+            }
+        }
+        Bvh {
+            flat: true,
+            nodes: Vec::new(),
+            packs: tris
+                .chunks(LANES)
+                .zip(ids.chunks(LANES))
+                .map(|(t, i)| TriPack::new(t, i))
+                .collect(),
+            analytic,
+        }
     }
 }
 
@@ -406,6 +449,18 @@ impl Bvh {
     /// itself).
     #[inline(always)]
     pub fn closest(&self, ray: &Ray, mut leaf: impl FnMut(Leaf, f32) -> Option<f32>) {
+        if self.flat {
+            let mut t_best = ray.t_max;
+            let leaves = (0..self.packs.len())
+                .map(|p| Leaf::Packs(p, 1))
+                .chain((0..self.analytic.len()).map(Leaf::Analytic));
+            for l in leaves {
+                if let Some(t) = leaf(l, t_best) {
+                    t_best = t;
+                }
+            }
+            return;
+        }
         let br = BoxRay::new(ray);
         let mut t_best = ray.t_max;
         let mut stack = Stack::new();
@@ -463,6 +518,10 @@ impl Bvh {
     /// finding it early ends the search.
     #[inline(always)]
     pub fn any(&self, ray: &Ray, mut leaf: impl FnMut(Leaf) -> bool) -> bool {
+        if self.flat {
+            return (0..self.packs.len()).any(|p| leaf(Leaf::Packs(p, 1)))
+                || (0..self.analytic.len()).any(|a| leaf(Leaf::Analytic(a)));
+        }
         let mut found = false;
         self.closest(ray, |l, _| {
             if leaf(l) {

@@ -1,9 +1,9 @@
 //! The acceleration structure, with closest-hit and shadow (any-hit)
 //! queries over every primitive — triangles and the analytic spheres and
 //! disks — in one eight-wide BVH ([`bvh`]): eight child boxes per node and
-//! up to eight triangles per leaf ([`pack`]), each tested against a ray in
-//! one AVX2 pass. A Cornell box is a root and a few leaves; a million
-//! triangles are the same structure, deeper.
+//! leaves of one or two packs of eight triangles ([`pack`]), each tested
+//! against a ray in one AVX2 pass. A scene of a few dozen triangles (a
+//! Cornell box) gets no tree, only its packs, all tested.
 //!
 //! Every triangle test is the watertight one of Woop, Benthin and Wald
 //! (2013), lane by lane the arithmetic of [`TriRay::intersect`], so no ray
@@ -353,12 +353,12 @@ mod tests {
         Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 * s - s
     }
 
-    /// A soup of triangles (small and large, so leaves of one and of two
-    /// packs both occur), spheres and disks.
-    fn soup() -> (Vec<Prim>, Vec<Sphere>, Vec<Disk>) {
+    /// A soup of `n` triangles (small and large, so leaves of one and of two
+    /// packs both occur) and `analytic` spheres and as many disks.
+    fn soup(n: u32, analytic: u32) -> (Vec<Prim>, Vec<Sphere>, Vec<Disk>) {
         let mut rng = Pcg::new(7);
         let mut prims = Vec::new();
-        for i in 0..3000 {
+        for i in 0..n {
             let c = v(&mut rng, 4.0);
             let size = if i % 10 == 0 { 1.5 } else { 0.15 };
             let p = [c, c + v(&mut rng, size), c + v(&mut rng, size)];
@@ -366,7 +366,7 @@ mod tests {
         }
         let mut spheres = Vec::new();
         let mut disks = Vec::new();
-        for i in 0..6 {
+        for i in 0..analytic {
             spheres.push(Sphere {
                 center: v(&mut rng, 3.0),
                 radius: 0.2 + 0.1 * i as f32,
@@ -413,10 +413,28 @@ mod tests {
 
     #[test]
     fn the_tree_finds_what_testing_every_primitive_finds() {
-        let (prims, spheres, disks) = soup();
+        let (prims, spheres, disks) = soup(3000, 6);
         let accel = Accel::build(prims.clone(), spheres.clone(), disks.clone());
         let st = accel.stats();
         assert!(st.nodes > 1 && st.packs > 300, "{st:?}");
+        agrees_with_brute_force(&accel, &prims, &spheres, &disks, 5000);
+    }
+
+    #[test]
+    fn the_flat_list_finds_what_testing_every_primitive_finds() {
+        let (prims, spheres, disks) = soup(40, 2);
+        let accel = Accel::build(prims.clone(), spheres.clone(), disks.clone());
+        assert_eq!(accel.stats().nodes, 0, "a few dozen triangles get no tree");
+        agrees_with_brute_force(&accel, &prims, &spheres, &disks, 150);
+    }
+
+    fn agrees_with_brute_force(
+        accel: &Accel,
+        prims: &[Prim],
+        spheres: &[Sphere],
+        disks: &[Disk],
+        min_hits: usize,
+    ) {
         let mut rng = Pcg::new(9);
         let mut hits = 0;
         for i in 0..20_000 {
@@ -425,14 +443,14 @@ mod tests {
             if i % 3 == 0 {
                 ray.t_max = 2.0;
             }
-            let want = brute(&prims, &spheres, &disks, &ray, None);
+            let want = brute(prims, spheres, disks, &ray, None);
             let got = accel.intersect(&ray).map(|h| (h.t, h.prim));
             assert_eq!(got, want, "ray {i}: {ray:?}");
             assert_eq!(accel.occluded(&ray, None), want.is_some(), "ray {i}");
             if let Some((_, prim)) = want {
                 hits += 1;
                 // Skipping the nearest primitive leaves whatever is behind it.
-                let behind = brute(&prims, &spheres, &disks, &ray, Some(prim));
+                let behind = brute(prims, spheres, disks, &ray, Some(prim));
                 assert_eq!(
                     accel.occluded(&ray, Some(prim)),
                     behind.is_some(),
@@ -440,12 +458,12 @@ mod tests {
                 );
             }
         }
-        assert!(hits > 5000, "the rays must hit often: {hits}");
+        assert!(hits > min_hits, "the rays must hit often: {hits}");
     }
 
     #[test]
     fn a_hit_gives_back_its_primitive() {
-        let (prims, spheres, disks) = soup();
+        let (prims, spheres, disks) = soup(3000, 6);
         let accel = Accel::build(prims.clone(), spheres, disks);
         for (id, p) in prims.iter().enumerate() {
             match (p, accel.prim(id as u32)) {
