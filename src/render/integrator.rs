@@ -23,6 +23,7 @@
 //! seen from behind work too.
 
 use super::geometry::{max_comp, spawn_origin, Frame, Ray};
+use super::material::Bsdf;
 use super::sampler::{dims, Sampler};
 use super::scene::Scene;
 use super::warp;
@@ -170,11 +171,10 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
             break;
         }
         let Some(mat) = shape.material else { break };
-        let material = scene.material_at(mat, &it);
         let bsdf = if GENERAL {
-            material.bsdf()
+            scene.bsdf_at(mat, &it)
         } else {
-            material.diffuse_bsdf()
+            Bsdf::Lambert(scene.lambert_at(mat, &it))
         };
         if bsdf.one_sided() && !front {
             break; // the back of a one-sided surface is black

@@ -261,10 +261,7 @@ fn run<S: Sampler>(
         spp_target: target,
         ..Progress::default()
     };
-    let diffuse_only = scene
-        .materials
-        .iter()
-        .all(|m| matches!(m, material::Material::Diffuse { .. }));
+    let diffuse_only = scene.materials.iter().all(material::Material::is_lambert);
     let nan = AtomicU64::new(0);
     let rays = AtomicU64::new(0);
     let shadow = AtomicU64::new(0);

@@ -5,10 +5,9 @@ use super::accel::{Accel, Hit, PrimRef};
 use super::camera::Camera;
 use super::geometry::{affine_error, barycentric_error, gamma, Ray};
 use super::light::Lights;
-use super::material::Material;
+use super::material::{Bsdf, Lambert, Material};
 use super::texture::Texture;
 use glam::{Vec2, Vec3};
-use std::borrow::Cow;
 
 /// What the surface at a hit belongs to.
 #[derive(Clone, Debug)]
@@ -38,10 +37,8 @@ pub struct Scene {
     pub tris: Vec<TriInfo>,
     pub normals: Vec<Vec3>,
     pub uvs: Vec<Vec2>,
-    /// Image textures, referred to by [`Scene::albedo_maps`].
+    /// Image textures, referred to by the materials.
     pub textures: Vec<Texture>,
-    /// Per material: the texture its albedo is multiplied by, if any.
-    pub albedo_maps: Vec<Option<u32>>,
     /// Shape of each sphere and disk, by their index in the accel.
     pub sphere_shape: Vec<u32>,
     pub disk_shape: Vec<u32>,
@@ -154,15 +151,25 @@ impl Scene {
         }
     }
 
-    /// Material `id` at the hit `it`, its textures looked up: the one place
-    /// a texture meets a material. Untextured materials are borrowed as
-    /// they are.
+    /// The BSDF of material `id` at the hit `it`, its texture looked up:
+    /// the one place a texture meets a material.
     #[inline]
-    pub fn material_at(&self, id: u32, it: &Interaction) -> Cow<'_, Material> {
+    pub fn bsdf_at(&self, id: u32, it: &Interaction) -> Bsdf {
         let m = &self.materials[id as usize];
-        match self.albedo_maps[id as usize] {
-            None => Cow::Borrowed(m),
-            Some(t) => Cow::Owned(m.tinted(self.textures[t as usize].lookup(it.uv))),
+        let texel = match m.texture {
+            None => Vec3::ONE,
+            Some(t) => self.textures[t as usize].lookup(it.uv),
+        };
+        m.bsdf(texel)
+    }
+
+    /// The Lambertian BSDF of material `id` in a scene whose materials are
+    /// all Lambertian (black for any other, which such a scene has none of).
+    #[inline(always)]
+    pub fn lambert_at(&self, id: u32, it: &Interaction) -> Lambert {
+        match self.bsdf_at(id, it) {
+            Bsdf::Lambert(l) => l,
+            _ => Lambert { albedo: Vec3::ZERO },
         }
     }
 

@@ -9,7 +9,7 @@ use super::SceneError;
 use crate::render::accel::{Accel, Prim};
 use crate::render::camera::{Camera, Projection};
 use crate::render::light::{Emitter, Light, Lights};
-use crate::render::material::{Fresnel, Material, ALPHA_MIN};
+use crate::render::material::{Bsdf, Fresnel, Material, ALPHA_MIN};
 use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
 use crate::render::texture::Texture;
@@ -78,7 +78,6 @@ struct Builder {
     normals: Vec<Vec3>,
     uvs: Vec<Vec2>,
     materials: Vec<Material>,
-    albedo_maps: Vec<Option<u32>>,
     textures: Vec<Texture>,
     spheres: Vec<Sphere>,
     sphere_shape: Vec<u32>,
@@ -194,9 +193,10 @@ impl Builder {
             }
             let textured = material.is_none() && gm.base_color_texture.is_some();
             let mat = material.unwrap_or_else(|| {
-                self.materials.push(super::gltf::material(gm));
-                self.albedo_maps
-                    .push(gm.base_color_texture.map(|t| tex_base + t as u32));
+                self.materials.push(Material {
+                    bsdf: super::gltf::bsdf(gm),
+                    texture: gm.base_color_texture.map(|t| tex_base + t as u32),
+                });
                 self.materials.len() as u32 - 1
             });
             let shape = self.shapes.len() as u32;
@@ -286,14 +286,12 @@ fn v3a(c: [f64; 3]) -> Vec3 {
     DVec3::from_array(c).as_vec3()
 }
 
-/// The render material of a validated description.
-fn material(m: &MaterialDesc) -> Material {
+/// The BSDF of a validated material description.
+fn bsdf(m: &MaterialDesc) -> Bsdf {
     // α = roughness², kept at least ALPHA_MIN where the lobe is rough.
     let alpha = |r: f64| ((r * r) as f32).max(ALPHA_MIN);
     match m {
-        MaterialDesc::Diffuse(DiffuseDesc { albedo }) => Material::Diffuse {
-            albedo: rgb(Some(*albedo)),
-        },
+        MaterialDesc::Diffuse(DiffuseDesc { albedo }) => Bsdf::lambert(rgb(Some(*albedo))),
         MaterialDesc::Conductor(c) => {
             let fresnel = match (c.specular, c.eta, c.k, c.metal) {
                 (_, Some(eta), Some(k), _) => Fresnel::Complex {
@@ -310,23 +308,21 @@ fn material(m: &MaterialDesc) -> Material {
                 (Some(s), ..) => Fresnel::Schlick(rgb(Some(s))),
                 _ => Fresnel::Schlick(Vec3::ONE),
             };
-            Material::Conductor {
-                fresnel,
-                alpha: if c.roughness == 0.0 {
-                    0.0
-                } else {
-                    alpha(c.roughness)
-                },
-                two_sided: c.two_sided,
-            }
+            // Roughness 0 is the perfect mirror.
+            let a = if c.roughness == 0.0 {
+                0.0
+            } else {
+                alpha(c.roughness)
+            };
+            Bsdf::conductor(fresnel, a, c.two_sided)
         }
-        MaterialDesc::Dielectric(d) => Material::Dielectric { eta: d.ior as f32 },
-        MaterialDesc::Principled(p) => Material::Principled {
-            base_color: rgb(Some(p.base_color)),
-            metallic: p.metallic as f32,
-            alpha: alpha(p.roughness),
-            two_sided: p.two_sided,
-        },
+        MaterialDesc::Dielectric(d) => Bsdf::dielectric(d.ior as f32),
+        MaterialDesc::Principled(p) => Bsdf::principled(
+            rgb(Some(p.base_color)),
+            p.metallic as f32,
+            alpha(p.roughness),
+            p.two_sided,
+        ),
     }
 }
 
@@ -362,13 +358,16 @@ pub fn check_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneEr
 pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError> {
     desc.validate()?;
     let names: Vec<&String> = desc.materials.keys().collect();
-    let materials: Vec<Material> = desc.materials.values().map(material).collect();
+    let materials: Vec<Material> = desc
+        .materials
+        .values()
+        .map(|m| Material::new(bsdf(m)))
+        .collect();
     let mut b = Builder {
         prims: Vec::new(),
         tris: Vec::new(),
         normals: Vec::new(),
         uvs: Vec::new(),
-        albedo_maps: vec![None; materials.len()],
         materials,
         textures: Vec::new(),
         spheres: Vec::new(),
@@ -582,7 +581,6 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
     Ok(Scene {
         camera,
         materials: b.materials,
-        albedo_maps: b.albedo_maps,
         textures: b.textures,
         shapes: b.shapes,
         tris: b.tris,

@@ -26,7 +26,7 @@
 
 use super::assets::{check_relative, join_beside, percent_decode, AssetRoot};
 use super::SceneError;
-use crate::render::material::{Material, ALPHA_MIN};
+use crate::render::material::{Bsdf, ALPHA_MIN};
 use crate::render::texture::{Filter, Texture, Wrap};
 use base64::Engine;
 use glam::{DMat3, DMat4, DVec3, Vec2, Vec3};
@@ -95,25 +95,25 @@ impl Default for GltfMaterial {
     }
 }
 
-/// Our material for a glTF material: the one place the mapping is made.
+/// Our BSDF for a glTF material: the one place the mapping is made.
 /// glTF's metallic-roughness model is our `principled` material: the base
 /// colour factor (the base colour texture multiplies it at each hit, see
-/// [`crate::render::scene::Scene::material_at`]), metallic, and α =
+/// [`crate::render::scene::Scene::bsdf_at`]), metallic, and α =
 /// roughness² (at least [`ALPHA_MIN`]). A surface reflects on its back too
 /// when it is `doubleSided`; otherwise its back is black.
 ///
 /// Transmission makes smooth glass whatever its factor: a partly
 /// transmitting (or rough) glTF glass is rendered as clear, smooth glass.
-pub fn material(m: &GltfMaterial) -> Material {
+pub fn bsdf(m: &GltfMaterial) -> Bsdf {
     if m.transmission > 0.0 {
-        return Material::Dielectric { eta: m.ior };
+        return Bsdf::dielectric(m.ior);
     }
-    Material::Principled {
-        base_color: Vec3::from(m.base_color),
-        metallic: m.metallic,
-        alpha: (m.roughness * m.roughness).max(ALPHA_MIN),
-        two_sided: m.double_sided,
-    }
+    Bsdf::principled(
+        Vec3::from(m.base_color),
+        m.metallic,
+        (m.roughness * m.roughness).max(ALPHA_MIN),
+        m.double_sided,
+    )
 }
 
 /// A camera found in the file, in world space.

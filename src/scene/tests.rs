@@ -141,7 +141,9 @@ fn mirrored_quads_keep_their_normal() {
 
 #[test]
 fn materials_build_with_their_defaults() {
-    use crate::render::material::{Fresnel, Material, ALPHA_MIN};
+    use crate::render::material::{
+        Bsdf, Conductor, Dielectric, Fresnel, Mirror, Principled, ALPHA_MIN,
+    };
     let desc = parse_str(&with(
         r#""materials": {
             "mirror": {"type": "conductor"},
@@ -159,27 +161,27 @@ fn materials_build_with_their_defaults() {
     // Materials are stored in name order.
     let m = |name: &str| {
         let i = desc.materials.keys().position(|k| k == name).unwrap();
-        scene.materials[i].clone()
+        scene.materials[i].bsdf
     };
     assert!(
-        matches!(m("mirror"), Material::Conductor { fresnel: Fresnel::Schlick(f), alpha, two_sided: false } if f == glam::Vec3::ONE && alpha == 0.0)
+        matches!(m("mirror"), Bsdf::Mirror(Mirror { fresnel: Fresnel::Schlick(f), two_sided: false }) if f == glam::Vec3::ONE)
     );
     assert!(
-        matches!(m("gold"), Material::Conductor { fresnel: Fresnel::Complex { .. }, alpha, two_sided: true } if alpha == 0.25)
+        matches!(m("gold"), Bsdf::Conductor(Conductor { fresnel: Fresnel::Complex { .. }, alpha, two_sided: true }) if alpha == 0.25)
     );
-    assert!(matches!(m("ior"), Material::Conductor { alpha, .. } if alpha == ALPHA_MIN));
+    assert!(matches!(m("ior"), Bsdf::Conductor(Conductor { alpha, .. }) if alpha == ALPHA_MIN));
     assert!(
-        matches!(m("schlick"), Material::Conductor { fresnel: Fresnel::Schlick(f), .. } if f.x == 0.9)
+        matches!(m("schlick"), Bsdf::Conductor(Conductor { fresnel: Fresnel::Schlick(f), .. }) if f.x == 0.9)
     );
-    assert!(matches!(m("glass"), Material::Dielectric { eta } if eta == 1.5));
-    assert!(matches!(m("water"), Material::Dielectric { eta } if eta == 1.33));
+    assert!(matches!(m("glass"), Bsdf::Dielectric(Dielectric { eta }) if eta == 1.5));
+    assert!(matches!(m("water"), Bsdf::Dielectric(Dielectric { eta }) if eta == 1.33));
     // glTF's defaults: white, metallic 1, roughness 1.
     assert!(
-        matches!(m("gltf"), Material::Principled { base_color, metallic, alpha, two_sided: false } if base_color == glam::Vec3::ONE && metallic == 1.0 && alpha == 1.0)
+        matches!(m("gltf"), Bsdf::Principled(Principled { base_color, metallic, alpha, two_sided: false }) if base_color == glam::Vec3::ONE && metallic == 1.0 && alpha == 1.0)
     );
     // Roughness 0 is clamped to a narrow lobe, never a delta.
     assert!(
-        matches!(m("paint"), Material::Principled { alpha, metallic, .. } if alpha == ALPHA_MIN && metallic == 0.0)
+        matches!(m("paint"), Bsdf::Principled(Principled { alpha, metallic, .. }) if alpha == ALPHA_MIN && metallic == 0.0)
     );
-    assert!(!m("paint").bsdf().is_delta());
+    assert!(!m("paint").is_delta() && m("mirror").is_delta());
 }

@@ -7,7 +7,7 @@
 use crate::common::stats::{assert_z, sidak_z};
 use glam::Vec3;
 use radiant::render::geometry::Ray;
-use radiant::render::material::Material;
+use radiant::render::material::{Bsdf, Dielectric, Principled};
 use radiant::render::{self, NoObserver, PassOptions, SamplerKind, Settings, Strategy};
 use radiant::scene::{self, BuildLimits, SceneErrorKind};
 use serde_json::{json, Value};
@@ -81,11 +81,11 @@ fn texture_colour_is_the_linearized_texel_times_the_factor() {
         let ray = Ray::new(Vec3::new(p[0], p[1], 5.0), Vec3::NEG_Z);
         let it = built.intersect(&ray).expect("the ray hits the quad");
         let id = built.shapes[it.shape as usize].material.unwrap();
-        let Material::Principled {
+        let Bsdf::Principled(Principled {
             base_color,
             metallic,
             ..
-        } = *built.material_at(id, &it)
+        }) = built.bsdf_at(id, &it)
         else {
             panic!("a glTF material is principled");
         };
@@ -453,12 +453,14 @@ fn the_bundled_showcase_brings_glass_metal_and_a_texture_from_its_gltf() {
     let glass = built
         .materials
         .iter()
-        .filter(|m| matches!(m, Material::Dielectric { eta } if *eta == 1.5))
+        .filter(|m| matches!(m.bsdf, Bsdf::Dielectric(Dielectric { eta }) if eta == 1.5))
         .count();
     let metals = built
         .materials
         .iter()
-        .filter(|m| matches!(m, Material::Principled { metallic, .. } if *metallic == 1.0))
+        .filter(
+            |m| matches!(m.bsdf, Bsdf::Principled(Principled { metallic, .. }) if metallic == 1.0),
+        )
         .count();
     assert_eq!((glass, metals), (1, 2), "{:?}", built.materials);
     // Without the bundled files a bundled scene's model cannot be found.

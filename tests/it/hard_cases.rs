@@ -7,7 +7,7 @@ use crate::common::stats;
 
 use glam::{Vec2, Vec3};
 use radiant::render::geometry::{spawn_origin, Ray};
-use radiant::render::material::Material;
+use radiant::render::material::Bsdf;
 use radiant::render::sampler::Pcg;
 use radiant::render::{warp, SamplerKind, Settings, Strategy};
 use serde_json::{json, Value};
@@ -266,9 +266,7 @@ fn degenerate_input_gives_no_nan_and_no_panic() {
 
 #[test]
 fn grazing_angles_keep_bsdf_weights_finite_and_right() {
-    let m = Material::Diffuse {
-        albedo: Vec3::splat(0.5),
-    };
+    let m = Bsdf::lambert(Vec3::splat(0.5));
     for cos in [0.0f32, 1e-8, -1e-8, 1.0] {
         let sin = (1.0 - cos * cos).sqrt();
         let w = Vec3::new(sin, 0.0, cos);

@@ -6,7 +6,7 @@
 
 use crate::common::stats::{assert_z, pixel_mean_se, render_json, sidak_z};
 use glam::{Vec2, Vec3};
-use radiant::render::material::{Fresnel, Material};
+use radiant::render::material::{Bsdf, Fresnel};
 use radiant::render::{SamplerKind, Settings, Strategy};
 use serde_json::{json, Value};
 
@@ -213,7 +213,7 @@ fn glass_stays_white_at_every_scale() {
 /// over the origin, facing down, for the receiver's BSDF `m` (normal +z):
 /// the midpoint rule on a polar grid of the disk in area measure,
 /// dω = cos θl/d² dA.
-fn disk_integral(m: &Material, wo: Vec3, le: f64, r: f64, h: f64) -> f64 {
+fn disk_integral(m: &Bsdf, wo: Vec3, le: f64, r: f64, h: f64) -> f64 {
     let (nr, nphi) = (1000, 1000);
     let mut sum = 0.0f64;
     for i in 0..nr {
@@ -245,12 +245,12 @@ fn glossy_floor_under_a_disk_light() {
             {"type": "disk", "emission": le, "transform": [{"scale": r}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": [0, 0, h]}]}
         ]
     });
-    let m = Material::Principled {
-        base_color: Vec3::splat(base as f32),
-        metallic: metallic as f32,
-        alpha: (roughness * roughness) as f32,
-        two_sided: false,
-    };
+    let m = Bsdf::principled(
+        Vec3::splat(base as f32),
+        metallic as f32,
+        (roughness * roughness) as f32,
+        false,
+    );
     let expected = disk_integral(&m, eye.normalize(), le, r, h);
     each(&Strategy::ALL, &SamplerKind::ALL, |st, sa| {
         let (s, _) = render_json(&scene, &settings(st, sa, 64, 1, None));
@@ -274,12 +274,7 @@ fn rough_metal_sphere_reflects_its_albedo() {
         "shapes": [{"type": "sphere", "material": "m", "center": [0, 0, 0], "radius": 1}],
         "lights": [{"type": "environment", "radiance": 1}]
     });
-    let m = Material::Principled {
-        base_color: Vec3::ONE,
-        metallic: 1.0,
-        alpha: 0.25,
-        two_sided: false,
-    };
+    let m = Bsdf::principled(Vec3::ONE, 1.0, 0.25, false);
     let wo = Vec3::new(0.0, 0.75f32.sqrt(), 0.5); // local: 60° from z
     let mut rng = radiant::render::sampler::Pcg::new(99);
     let n = 2_000_000;
@@ -310,11 +305,7 @@ fn rough_metal_sphere_reflects_its_albedo() {
         },
     );
     // The reference agrees with a smooth F = 1 mirror's bound.
-    let mirror = Material::Conductor {
-        fresnel: Fresnel::Schlick(Vec3::ONE),
-        alpha: 0.0,
-        two_sided: false,
-    };
+    let mirror = Bsdf::conductor(Fresnel::Schlick(Vec3::ONE), 0.0, false);
     assert_eq!(
         mirror.sample(wo, Vec2::ZERO, 0.0).unwrap().weight,
         Vec3::ONE

@@ -5,6 +5,7 @@
 
 use super::*;
 use crate::render::sampler::Pcg;
+use crate::render::warp;
 use crate::render::warp::chi2::{self, AxisBins};
 
 /// Statistical tests in this file, for the Šidák correction at
@@ -43,22 +44,15 @@ fn alpha_of(roughness: f32) -> f32 {
 }
 
 fn conductor(roughness: f32) -> Bsdf {
-    Material::Conductor {
-        fresnel: Fresnel::Schlick(Vec3::new(0.9, 0.6, 0.3)),
-        alpha: alpha_of(roughness),
-        two_sided: false,
-    }
-    .bsdf()
+    Bsdf::conductor(
+        Fresnel::Schlick(Vec3::new(0.9, 0.6, 0.3)),
+        alpha_of(roughness),
+        false,
+    )
 }
 
 fn principled(base: Vec3, metallic: f32, roughness: f32) -> Bsdf {
-    Material::Principled {
-        base_color: base,
-        metallic,
-        alpha: alpha_of(roughness),
-        two_sided: false,
-    }
-    .bsdf()
+    Bsdf::principled(base, metallic, alpha_of(roughness), false)
 }
 
 const ROUGHNESS: [f32; 4] = [0.05, 0.3, 0.8, 1.0];
@@ -128,19 +122,10 @@ fn chi2_principled_mixture() {
 #[test]
 fn chi2_two_sided_reflectors_from_behind() {
     for m in [
-        Material::Conductor {
-            fresnel: Fresnel::Schlick(Vec3::ONE),
-            alpha: 0.09,
-            two_sided: true,
-        },
-        Material::Principled {
-            base_color: Vec3::splat(0.7),
-            metallic: 0.2,
-            alpha: 0.09,
-            two_sided: true,
-        },
+        Bsdf::conductor(Fresnel::Schlick(Vec3::ONE), 0.09, true),
+        Bsdf::principled(Vec3::splat(0.7), 0.2, 0.09, true),
     ] {
-        let b = m.bsdf();
+        let b = m;
         let wo = -dir(40.0);
         let p = chi2_p(&b, wo, 0.18);
         assert!(p > alpha_per_test(), "{m:?}: p = {p}");
@@ -154,22 +139,14 @@ fn chi2_two_sided_reflectors_from_behind() {
         }
         // One-sided, the back is black.
         let one = match m {
-            Material::Conductor { fresnel, alpha, .. } => Material::Conductor {
-                fresnel,
-                alpha,
+            Bsdf::Conductor(c) => Bsdf::Conductor(Conductor {
                 two_sided: false,
-            },
-            Material::Principled {
-                base_color,
-                metallic,
-                alpha,
-                ..
-            } => Material::Principled {
-                base_color,
-                metallic,
-                alpha,
+                ..c
+            }),
+            Bsdf::Principled(p) => Bsdf::Principled(Principled {
                 two_sided: false,
-            },
+                ..p
+            }),
             _ => unreachable!(),
         };
         assert!(one.sample(wo, Vec2::splat(0.3), 0.5).is_none());
@@ -239,7 +216,8 @@ fn sample_weight_is_eval_over_pdf() {
                 // carry an absolute f32 error of ~ε/(wo·h), which a lobe of
                 // width α feels relatively as ε/((wo·h)·α).
                 let (h, a) = match b {
-                    Bsdf::Conductor { alpha, .. } | Bsdf::Principled { alpha, .. } => {
+                    Bsdf::Conductor(Conductor { alpha, .. })
+                    | Bsdf::Principled(Principled { alpha, .. }) => {
                         ((wo + s.wi).normalize(), alpha)
                     }
                     _ => unreachable!(),
@@ -283,7 +261,8 @@ fn pdf_integrates_to_the_fraction_of_samples_kept() {
         for deg in [0.0, 75.0] {
             let wo = dir(deg);
             let r = match b {
-                Bsdf::Conductor { alpha, .. } | Bsdf::Principled { alpha, .. } => alpha as f64,
+                Bsdf::Conductor(Conductor { alpha, .. })
+                | Bsdf::Principled(Principled { alpha, .. }) => alpha as f64,
                 _ => unreachable!(),
             };
             let bins = AxisBins::new(Vec3::new(-wo.x, -wo.y, wo.z), (2.0 * r).min(1.0), 48, 48);
@@ -346,12 +325,7 @@ fn white_furnace_reflects_at_most_everything() {
     for r in ROUGHNESS {
         cases.push((
             format!("conductor F=1 {r}"),
-            Material::Conductor {
-                fresnel: Fresnel::Schlick(Vec3::ONE),
-                alpha: alpha_of(r),
-                two_sided: false,
-            }
-            .bsdf(),
+            Bsdf::conductor(Fresnel::Schlick(Vec3::ONE), alpha_of(r), false),
         ));
         for m in [0.0, 0.5, 1.0] {
             cases.push((
@@ -369,13 +343,8 @@ fn white_furnace_reflects_at_most_everything() {
     // Lambertian albedo 1 and a smooth F = 1 mirror: every sample carries 1.
     let mut rng = Pcg::new(2);
     for b in [
-        Material::Diffuse { albedo: Vec3::ONE }.bsdf(),
-        Material::Conductor {
-            fresnel: Fresnel::Schlick(Vec3::ONE),
-            alpha: 0.0,
-            two_sided: false,
-        }
-        .bsdf(),
+        Bsdf::lambert(Vec3::ONE),
+        Bsdf::conductor(Fresnel::Schlick(Vec3::ONE), 0.0, false),
     ] {
         for deg in [0.0, 30.0, 60.0, 89.0, 89.99] {
             for _ in 0..100 {
@@ -400,12 +369,7 @@ fn smooth_mirror_reflects_about_the_normal() {
             true,
         ),
     ] {
-        let b = Material::Conductor {
-            fresnel,
-            alpha: 0.0,
-            two_sided,
-        }
-        .bsdf();
+        let b = Bsdf::conductor(fresnel, 0.0, two_sided);
         assert!(b.is_delta());
         for deg in [0.0, 40.0, 89.0] {
             let wo = dir(deg);
@@ -430,7 +394,7 @@ fn dielectric_conserves_energy_and_obeys_snell() {
     // (η_o/η_i)², so R + T = 1 with the radiance scaling undone; the
     // directions obey the law of reflection and Snell's law.
     for eta in [1.5f32, 1.0 / 1.33, 2.4] {
-        let b = Material::Dielectric { eta }.bsdf();
+        let b = Bsdf::dielectric(eta);
         assert!(b.is_delta() && !b.one_sided());
         for deg in [0.0, 20.0, 45.0, 70.0, 89.0] {
             for side in [1.0f32, -1.0] {
@@ -469,7 +433,7 @@ fn dielectric_chooses_reflection_with_probability_fresnel() {
     // (n, F); z-tested.
     let z = z_per_test();
     let eta = 1.5f32;
-    let b = Material::Dielectric { eta }.bsdf();
+    let b = Bsdf::dielectric(eta);
     let mut rng = Pcg::new(9);
     let n = 100_000;
     for (deg, side) in [
@@ -553,18 +517,15 @@ fn fresnel_known_values() {
 #[test]
 fn grazing_and_degenerate_directions_stay_finite() {
     let mut bsdfs: Vec<Bsdf> = rough_bsdfs().into_iter().map(|(_, b)| b).collect();
-    bsdfs.push(Material::Dielectric { eta: 1.5 }.bsdf());
-    bsdfs.push(
-        Material::Conductor {
-            fresnel: Fresnel::Complex {
-                eta: Vec3::splat(0.2),
-                k: Vec3::splat(3.0),
-            },
-            alpha: 0.0,
-            two_sided: true,
-        }
-        .bsdf(),
-    );
+    bsdfs.push(Bsdf::dielectric(1.5));
+    bsdfs.push(Bsdf::conductor(
+        Fresnel::Complex {
+            eta: Vec3::splat(0.2),
+            k: Vec3::splat(3.0),
+        },
+        0.0,
+        true,
+    ));
     let dirs = [
         Vec3::Z,
         -Vec3::Z,
@@ -597,9 +558,7 @@ fn grazing_and_degenerate_directions_stay_finite() {
 
 #[test]
 fn diffuse_sample_eval_pdf_agree() {
-    let m = Material::Diffuse {
-        albedo: Vec3::splat(0.5),
-    };
+    let m = Bsdf::lambert(Vec3::splat(0.5));
     let wo = Vec3::new(0.3, 0.1, 0.9).normalize();
     let mut rng = Pcg::new(1);
     for _ in 0..1000 {
@@ -618,7 +577,7 @@ fn diffuse_sample_eval_pdf_agree() {
 
 #[test]
 fn diffuse_pdf_integrates_to_one() {
-    let m = Material::Diffuse { albedo: Vec3::ONE };
+    let m = Bsdf::lambert(Vec3::ONE);
     let wo = Vec3::Z;
     let n = 400;
     let mut sum = 0.0f64;
