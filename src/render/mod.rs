@@ -15,6 +15,7 @@ pub mod material;
 pub mod sampler;
 pub mod scene;
 pub mod shape;
+pub mod simd;
 pub mod texture;
 pub mod warp;
 

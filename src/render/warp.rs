@@ -1,8 +1,9 @@
 //! Warps from the unit square to the domains the estimators sample, each with
 //! its pdf (in the measure named by the function).
 
+use crate::render::simd::scalar::F1;
 use glam::{Vec2, Vec3};
-use std::f32::consts::{FRAC_1_PI, FRAC_PI_2, FRAC_PI_4, PI};
+use std::f32::consts::{FRAC_1_PI, PI};
 
 pub const INV_2PI: f32 = 0.5 * FRAC_1_PI;
 pub const INV_4PI: f32 = 0.25 * FRAC_1_PI;
@@ -28,25 +29,16 @@ pub fn uniform_sphere(u: Vec2) -> Vec3 {
 /// Concentric (Shirley–Chiu) map to the unit disk; pdf 1/π per unit area.
 #[inline]
 pub fn concentric_disk(u: Vec2) -> Vec2 {
-    let o = 2.0 * u - Vec2::ONE;
-    if o.x == 0.0 && o.y == 0.0 {
-        return Vec2::ZERO;
-    }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, FRAC_PI_4 * (o.y / o.x))
-    } else {
-        (o.y, FRAC_PI_2 - FRAC_PI_4 * (o.x / o.y))
-    };
-    Vec2::new(r * theta.cos(), r * theta.sin())
+    let (x, y) = lanes::concentric_disk(F1(u.x), F1(u.y));
+    Vec2::new(x.0, y.0)
 }
 
 /// Cosine-weighted direction on the hemisphere z ≥ 0 (Malley's method);
 /// pdf cos θ / π.
 #[inline]
 pub fn cosine_hemisphere(u: Vec2) -> Vec3 {
-    let d = concentric_disk(u);
-    let z = (1.0 - d.length_squared()).max(0.0).sqrt();
-    Vec3::new(d.x, d.y, z)
+    let d = lanes::cosine_hemisphere(F1(u.x), F1(u.y));
+    Vec3::new(d.x.0, d.y.0, d.z.0)
 }
 
 #[inline]
@@ -57,16 +49,8 @@ pub fn cosine_hemisphere_pdf(cos_theta: f32) -> f32 {
 /// Uniform barycentrics (b1, b2) on a triangle; pdf 1/area.
 #[inline]
 pub fn uniform_triangle(u: Vec2) -> Vec2 {
-    // Heitz's low-distortion map keeps stratification of the square.
-    let (b0, b1);
-    if u.x < u.y {
-        b0 = u.x / 2.0;
-        b1 = u.y - b0;
-    } else {
-        b1 = u.y / 2.0;
-        b0 = u.x - b1;
-    }
-    Vec2::new(b1, 1.0 - b0 - b1)
+    let (b1, b2) = lanes::uniform_triangle(F1(u.x), F1(u.y));
+    Vec2::new(b1.0, b2.0)
 }
 
 /// Direction in a cone of half-angle θmax around +z, uniform in solid
@@ -99,6 +83,69 @@ pub fn power_heuristic(a: f32, b: f32) -> f32 {
         0.0
     } else {
         a2 / (a2 + b2)
+    }
+}
+
+/// The warps the packet path tracer uses, written for lanes ([`Float`]) and
+/// used one lane at a time by the scalar functions above, so that both give
+/// the same directions for the same random numbers, bit for bit. Branches
+/// are selects: a lane's choice is a mask, not a jump.
+pub mod lanes {
+    use crate::render::simd::{Float, V3};
+    use std::f32::consts::FRAC_PI_4;
+
+    /// sin and cos of |x| ≤ π/4, by the minimax polynomials of the Cephes
+    /// library's sinf and cosf (errors of an ulp or so).
+    #[inline(always)]
+    pub fn sincos_quarter<F: Float>(x: F) -> (F, F) {
+        let s = F::splat;
+        let z = x * x;
+        let sin = ((s(-1.951_529_6e-4) * z + s(8.332_161e-3)) * z - s(1.666_665_5e-1)) * z * x + x;
+        let cos = ((s(2.443_315_7e-5) * z - s(1.388_731_6e-3)) * z + s(4.166_664_6e-2)) * z * z
+            - s(0.5) * z
+            + s(1.0);
+        (sin, cos)
+    }
+
+    /// Concentric (Shirley–Chiu) map of (u, v) to the unit disk.
+    #[inline(always)]
+    pub fn concentric_disk<F: Float>(u: F, v: F) -> (F, F) {
+        let one = F::splat(1.0);
+        let (ox, oy) = (F::splat(2.0) * u - one, F::splat(2.0) * v - one);
+        // Wedges around x (|ox| > |oy|): r = ox, θ = π/4·oy/ox; around y:
+        // r = oy, θ = π/2 − π/4·ox/oy, whose sin and cos are the cos and sin
+        // of π/4·ox/oy.
+        let around_x = ox.abs().gt(oy.abs());
+        let r = F::select(around_x, ox, oy);
+        let a = F::select(around_x, oy, ox);
+        let centre = ox.eq(F::zero()) & oy.eq(F::zero());
+        let phi = F::splat(FRAC_PI_4) * (a / F::select(centre, one, r));
+        let (s, c) = sincos_quarter(phi);
+        let x = r * F::select(around_x, c, s);
+        let y = r * F::select(around_x, s, c);
+        (
+            F::select(centre, F::zero(), x),
+            F::select(centre, F::zero(), y),
+        )
+    }
+
+    /// Cosine-weighted direction on the hemisphere z ≥ 0 (Malley's method).
+    #[inline(always)]
+    pub fn cosine_hemisphere<F: Float>(u: F, v: F) -> V3<F> {
+        let (x, y) = concentric_disk(u, v);
+        let z = (F::splat(1.0) - (x * x + y * y)).max(F::zero()).sqrt();
+        V3::new(x, y, z)
+    }
+
+    /// Uniform barycentrics (b1, b2) on a triangle by Heitz's low-distortion
+    /// map, which keeps the stratification of the square.
+    #[inline(always)]
+    pub fn uniform_triangle<F: Float>(u: F, v: F) -> (F, F) {
+        let half = F::splat(0.5);
+        let first = u.lt(v);
+        let b0 = F::select(first, u * half, u - v * half);
+        let b1 = F::select(first, v - u * half, v * half);
+        (b1, F::splat(1.0) - b0 - b1)
     }
 }
 

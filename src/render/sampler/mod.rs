@@ -11,6 +11,7 @@
 
 mod hash;
 mod independent;
+pub mod lanes;
 mod qmc;
 mod stratified;
 

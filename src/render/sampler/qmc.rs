@@ -28,14 +28,16 @@ const PRIMES: [u32; 128] = [
 /// unscrambled points keep one point each, and the permutations break the
 /// correlation between large neighbouring bases. (The level matters: without
 /// it the prefixes 0 and 00 share a permutation, and a run of zero digits
-/// maps to zero at every level.) Base 2 uses the Laine–Karras
-/// style hash of `sobol_burley`, a full Owen scramble in a few operations.
+/// maps to zero at every level.) Base 2 uses the Laine–Karras style hash
+/// of the Sobol sampler, a full Owen scramble in a few operations.
 pub fn owen_radical_inverse(mut a: u64, base: u32, key: u64) -> f32 {
     if base == 2 {
-        use sobol_burley::parts::{hash, owen_scramble_rev, u32_to_f32_norm};
-        let k = hash((key ^ (key >> 32)) as u32);
+        use super::lanes::{hash32, owen_scramble_rev, to_unit};
+        use crate::render::simd::scalar::{Scalar, U1};
+        use crate::render::simd::Uint;
+        let k = hash32(U1((key ^ (key >> 32)) as u32));
         // In the bit-reversed domain the van der Corput value of a is a itself.
-        return u32_to_f32_norm(owen_scramble_rev(a as u32, k).reverse_bits());
+        return to_unit::<Scalar>(owen_scramble_rev(U1(a as u32), k).reverse_bits()).0;
     }
     let b = base as u64;
     let inv_base = 1.0 / base as f64;
@@ -125,17 +127,25 @@ impl Sampler for Hammersley {
     }
 }
 
-/// Owen-scrambled Sobol points (Burley 2020, the `sobol_burley` crate),
-/// seeded per pixel and padded in 4D sets: each set of four dimensions is a
-/// stratified 4D Sobol point set, independently shuffled from the others.
+/// Owen-scrambled Sobol points (Burley 2020), seeded per pixel and padded in
+/// 4D sets: each set of four dimensions is a stratified 4D Sobol point set,
+/// independently shuffled from the others. The arithmetic is in
+/// [`super::lanes`], shared with the packet path tracer.
 #[derive(Clone, Debug)]
 pub struct Sobol {
     seed: u64,
-    pixel_key: u64,
+    pixel_key: u32,
     index: u32,
     /// The last 4D set computed for the current sample (u32::MAX: none).
     set: u32,
     values: [f32; 4],
+}
+
+impl Sobol {
+    /// The seed's key, as the lanes of the packet path tracer use it.
+    pub fn seed_key(&self) -> u64 {
+        self.seed
+    }
 }
 
 impl Sampler for Sobol {
@@ -150,7 +160,7 @@ impl Sampler for Sobol {
     }
     #[inline]
     fn start(&mut self, pixel: u32, index: u32) {
-        self.pixel_key = hash2(self.seed, pixel as u64);
+        self.pixel_key = super::lanes::pixel_key(self.seed, pixel);
         self.index = index;
         self.set = u32::MAX;
     }
@@ -158,15 +168,9 @@ impl Sampler for Sobol {
     fn get1(&mut self, dim: u32) -> f32 {
         let set = dim / 4;
         if set != self.set {
-            // sobol_burley holds 2^16 points: beyond that, blocks of 2^16
-            // are independent randomizations, which keeps the estimate
-            // unbiased.
-            let block = (self.index >> 16) as u64;
-            let seed = (mix64(self.pixel_key ^ ((set as u64) << 40 | block)) >> 32) as u32;
-            // Each 4D set is dimensions 0..4 of its own shuffled sequence.
-            self.values = sobol_burley::sample_4d(self.index & 0xffff, 0, seed);
+            self.values = super::lanes::sobol_4d1(self.pixel_key, self.index, set);
             self.set = set;
         }
-        self.values[(dim % 4) as usize].min(ONE_MINUS_EPS)
+        self.values[(dim % 4) as usize]
     }
 }

@@ -1,0 +1,164 @@
+//! The independent and Sobol samplers written once for lanes of paths
+//! ([`Simd`]): the packet path tracer draws a dimension for eight or sixteen
+//! paths in a few vector instructions, and the scalar samplers are the same
+//! code on one lane ([`Scalar`]), so both give every (seed, pixel, sample
+//! index, dimension) exactly the same value.
+//!
+//! - Independent: the dimension hashed with a 64-bit key of (seed, pixel,
+//!   index), by a 32-bit integer hash (Wellons' "lowbias32") twice — no
+//!   64-bit multiply, which AVX2 lacks.
+//! - Sobol: Owen-scrambled Sobol points in 4D sets (Burley 2020: the sample
+//!   index shuffled by a nested uniform scramble, the first four Sobol
+//!   dimensions, each scrambled on its own), every set with its own seed, so
+//!   the sets are independent paddings of one another. Scrambles are
+//!   Laine–Karras-style hashes in the bit-reversed domain, where a carry
+//!   only ever moves from a bit to more significant ones of the reversed
+//!   value: each output bit depends on the input bits above it in the
+//!   original order, as an Owen scramble must.
+
+use crate::render::simd::scalar::{Scalar, F1, U1};
+use crate::render::simd::{Float, Simd, Uint};
+
+/// Wellons' lowbias32: a 32-bit integer hash with low bias.
+#[inline(always)]
+pub fn hash32<U: Uint>(x: U) -> U {
+    let mut x = x;
+    x = x ^ (x >> 16);
+    x = x * U::splat(0x7feb_352d);
+    x = x ^ (x >> 15);
+    x = x * U::splat(0x846c_a68b);
+    x ^ (x >> 16)
+}
+
+/// The top 24 bits as a float in [0, 1) (every value exact).
+#[inline(always)]
+pub fn to_unit<S: Simd>(bits: S::U) -> S::F {
+    (bits >> 8).to_f32() * S::F::splat(1.0 / (1u32 << 24) as f32)
+}
+
+/// One dimension of the independent sampler, from the sample's key halves.
+#[inline(always)]
+pub fn independent<S: Simd>(lo: S::U, hi: S::U, dim: u32) -> S::F {
+    let h = hash32(hi ^ hash32(lo + S::U::splat(dim.wrapping_mul(0x9e37_79b9))));
+    to_unit::<S>(h)
+}
+
+/// An Owen scramble of a bit-reversed value by `seed` (Laine–Karras hash,
+/// with the constants Burley published for it).
+#[inline(always)]
+pub fn owen_scramble_rev<U: Uint>(x: U, seed: U) -> U {
+    let mut x = x;
+    x = x ^ (x * U::splat(0x3d20_adea));
+    x = x + seed;
+    x = x * ((seed >> 16) | U::splat(1));
+    x = x ^ (x * U::splat(0x0552_6c56));
+    x ^ (x * U::splat(0x53a2_2864))
+}
+
+/// Primitive polynomials and initial direction numbers of Sobol dimensions
+/// 1, 2 and 3 (Joe and Kuo's table; dimension 0 is van der Corput's): degree
+/// s, the coefficients a, and m_1..m_s.
+const SOBOL_INIT: [(u32, u32, [u32; 3]); 3] =
+    [(1, 0, [1, 0, 0]), (2, 1, [1, 3, 0]), (3, 1, [1, 3, 1])];
+
+/// Direction numbers of the first four Sobol dimensions for the 16 bits of
+/// an index, bit-reversed: `DIRECTIONS[bit][dim]`.
+const DIRECTIONS: [[u32; 4]; 16] = directions();
+
+const fn directions() -> [[u32; 4]; 16] {
+    let mut v = [[0u32; 4]; 16];
+    let mut i = 0;
+    while i < 16 {
+        v[i][0] = 1u32 << (31 - i);
+        i += 1;
+    }
+    let mut d = 0;
+    while d < 3 {
+        let (s, a, m) = SOBOL_INIT[d];
+        let s = s as usize;
+        let mut i = 0;
+        while i < 16 {
+            v[i][d + 1] = if i < s {
+                m[i] << (31 - i)
+            } else {
+                // v_i = v_{i−s} ⊕ (v_{i−s} >> s) ⊕ Σ_k a_k v_{i−k}.
+                let mut x = v[i - s][d + 1] ^ (v[i - s][d + 1] >> s);
+                let mut k = 1;
+                while k < s {
+                    if (a >> (s - 1 - k)) & 1 == 1 {
+                        x ^= v[i - k][d + 1];
+                    }
+                    k += 1;
+                }
+                x
+            };
+            i += 1;
+        }
+        d += 1;
+    }
+    let mut i = 0;
+    while i < 16 {
+        let mut d = 0;
+        while d < 4 {
+            v[i][d] = v[i][d].reverse_bits();
+            d += 1;
+        }
+        i += 1;
+    }
+    v
+}
+
+/// The four dimensions of 4D set `set` of sample `index` (below 2¹⁶ within
+/// its block) of a pixel whose key is `pixel_key`, and the block number
+/// (`index >> 16`: each block of 2¹⁶ samples is another randomization).
+#[inline(always)]
+pub fn sobol_4d<S: Simd>(pixel_key: S::U, index: S::U, set: u32) -> [S::F; 4] {
+    let u = S::U::splat;
+    let block = index >> 16;
+    let seed = hash32(pixel_key ^ hash32(block ^ u(set.wrapping_mul(0x2545_f491))));
+    // Shuffle the index: a nested uniform scramble, in the reversed domain.
+    let shuffled = owen_scramble_rev(
+        (index & u(0xffff)).reverse_bits(),
+        hash32(seed ^ u(0x79c6_8e4a)),
+    );
+    // Bit b of the index is bit 31 − b of the reversed value; its direction
+    // numbers are XORed in when it is set.
+    let mut acc = [u(0); 4];
+    for (b, dirs) in DIRECTIONS.iter().enumerate() {
+        let bit = (shuffled >> (31 - b as u32)) & u(1);
+        let on = u(0) - bit;
+        for d in 0..4 {
+            acc[d] = acc[d] ^ (on & u(dirs[d]));
+        }
+    }
+    let keys = [0x912f_69ba, 0x174f_18ab, 0x691e_72ca, 0xb40c_c1b8];
+    [0, 1, 2, 3].map(|d| {
+        let scrambled = owen_scramble_rev(acc[d], hash32(seed ^ u(keys[d])));
+        to_unit::<S>(scrambled.reverse_bits())
+    })
+}
+
+/// The per-pixel keys of a render's seed, a 64-bit key per sample (two
+/// halves) for the independent sampler and a 32-bit key per pixel for Sobol.
+#[inline(always)]
+pub fn sample_key(seed: u64, pixel: u32, index: u32) -> (u32, u32) {
+    let k = super::hash2(seed, ((pixel as u64) << 32) | index as u64);
+    (k as u32, (k >> 32) as u32)
+}
+
+#[inline(always)]
+pub fn pixel_key(seed: u64, pixel: u32) -> u32 {
+    (super::hash2(seed, pixel as u64) >> 32) as u32
+}
+
+/// [`independent`] on one lane.
+#[inline(always)]
+pub fn independent1(lo: u32, hi: u32, dim: u32) -> f32 {
+    independent::<Scalar>(U1(lo), U1(hi), dim).0
+}
+
+/// [`sobol_4d`] on one lane.
+#[inline(always)]
+pub fn sobol_4d1(pixel_key: u32, index: u32, set: u32) -> [f32; 4] {
+    sobol_4d::<Scalar>(U1(pixel_key), U1(index), set).map(|F1(x)| x)
+}

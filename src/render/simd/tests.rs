@@ -1,0 +1,77 @@
+use super::avx2::Avx2;
+use super::*;
+
+/// The lane types agree with scalar arithmetic, lane by lane.
+fn agrees<S: Simd>() {
+    let w = S::W;
+    let a: Vec<f32> = (0..w).map(|i| i as f32 * 0.75 - 3.0).collect();
+    let b: Vec<f32> = (0..w).map(|i| 1.0 + i as f32 * 0.5).collect();
+    let (fa, fb) = (S::F::load(&a), S::F::load(&b));
+    type Case<F> = (&'static str, F, fn(f32, f32) -> f32);
+    let ops: [Case<S::F>; 6] = [
+        ("add", fa + fb, |x, y| x + y),
+        ("sub", fa - fb, |x, y| x - y),
+        ("mul", fa * fb, |x, y| x * y),
+        ("div", fa / fb, |x, y| x / y),
+        ("min", fa.min(fb), f32::min),
+        ("max", fa.max(fb), f32::max),
+    ];
+    for (name, v, f) in ops {
+        for i in 0..w {
+            assert_eq!(v.lane(i), f(a[i], b[i]), "{name} lane {i}");
+        }
+    }
+    let m = fa.lt(fb);
+    let sel = S::F::select(m, fa, fb);
+    for i in 0..w {
+        assert_eq!((m.bits() >> i) & 1 == 1, a[i] < b[i]);
+        assert_eq!(sel.lane(i), if a[i] < b[i] { a[i] } else { b[i] });
+        assert_eq!((-fa).copysign(fb).lane(i), a[i].abs());
+        assert_eq!(fa.abs().lane(i), a[i].abs());
+    }
+    let bits = 0b1011 & ((1u64 << w) - 1) as u32;
+    assert_eq!(S::M::from_bits(bits).bits(), bits);
+    let u: Vec<u32> = (0..w as u32).map(|i| i.wrapping_mul(0x9e37_79b9)).collect();
+    let fu = S::U::load(&u);
+    let table: Vec<u32> = (0..100).map(|i| i * 7).collect();
+    let idx = S::U::iota() * S::U::splat(3);
+    let iota: Vec<u32> = (0..w as u32).collect();
+    let iota = S::U::load(&iota);
+    // SAFETY: 3·15 < 100.
+    let g = unsafe { idx.gather(&table) };
+    for (i, &x) in u.iter().enumerate() {
+        assert_eq!((fu * fu).lane(i), x.wrapping_mul(x));
+        assert_eq!((fu >> 7).lane(i), x >> 7);
+        assert_eq!((fu << 3).lane(i), x << 3);
+        assert_eq!((fu ^ S::U::splat(0xabcd)).lane(i), x ^ 0xabcd);
+        assert_eq!(g.lane(i), 21 * i as u32);
+        assert_eq!(iota.lane(i), i as u32);
+        assert_eq!(fu.reverse_bits().lane(i), x.reverse_bits());
+        assert_eq!(S::U::splat(1234).to_f32().lane(i), 1234.0);
+    }
+}
+
+#[test]
+fn avx2_lanes_agree_with_scalar_arithmetic() {
+    agrees::<Avx2>();
+    agrees::<scalar::Scalar>();
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx512_lanes_agree_with_scalar_arithmetic() {
+    #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+    fn run() {
+        agrees::<avx512::Avx512>();
+    }
+    if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+    {
+        // SAFETY: the CPU has the features `run` is compiled for.
+        unsafe { run() };
+    } else {
+        eprintln!("this CPU has no AVX-512: only the AVX2 lanes were checked");
+    }
+}
