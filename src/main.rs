@@ -18,10 +18,10 @@ enum Command {
     /// Start the HTTP rendering service.
     Serve(radiant::server::ServeArgs),
     /// Render one image.
-    Render(radiant::cli::RenderArgs),
+    Render(radiant::cli::render::RenderArgs),
     /// Compare strategies × samplers on one scene by efficiency against a
     /// reference: table, CSV, Markdown and an error-against-time plot.
-    Compare(radiant::report::comparison::CompareArgs),
+    Compare(radiant::cli::compare::CompareArgs),
     /// Ask a running server's /healthz; exit 0 when it is healthy (for a
     /// container HEALTHCHECK).
     Healthcheck(radiant::server::HealthcheckArgs),
@@ -31,8 +31,8 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(args) => radiant::server::run(args),
-        Command::Render(args) => radiant::cli::render_command(args),
-        Command::Compare(args) => radiant::report::comparison::compare_command(args),
+        Command::Render(args) => radiant::cli::render::command(args),
+        Command::Compare(args) => radiant::cli::compare::command(args),
         Command::Healthcheck(args) => radiant::server::healthcheck(args),
     };
     if let Err(e) = result {

@@ -1,8 +1,10 @@
-//! Error metrics of an image against a reference, convergence series
-//! (error after every pass against time), their SVG plot, and
-//! `radiant compare`.
+//! Error metrics of an image against a reference ([`true_error`]),
+//! convergence series (error after every pass against time), their SVG
+//! plot, and the ranking of estimators by efficiency ([`ranking`]). Pure
+//! computation: `radiant compare` is in [`crate::cli::compare`], `POST
+//! /v1/comparisons` in the server.
 
-pub mod comparison;
+pub mod ranking;
 pub mod series;
 pub mod svg;
 
@@ -20,9 +22,9 @@ pub struct TrueError {
     pub mae: f64,
 }
 
-/// Compares `img` with `reference` over all pixels and the three channels.
-/// Returns None if the sizes differ.
-pub fn compare(img: &Image, reference: &Image) -> Option<TrueError> {
+/// The error of `img` against `reference` over all pixels and the three
+/// channels. Returns None if the sizes differ.
+pub fn true_error(img: &Image, reference: &Image) -> Option<TrueError> {
     if img.width != reference.width || img.height != reference.height {
         return None;
     }

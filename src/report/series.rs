@@ -13,7 +13,7 @@
 //! sample variance overstates the error of the mean (often by a lot on
 //! smooth integrands), so compare those by their true error.
 
-use super::{compare, TrueError};
+use super::{true_error, TrueError};
 use crate::render::{
     ErrorEstimate, Film, Image, Observer, Progress, SamplerKind, Snapshot, Strategy,
 };
@@ -146,7 +146,7 @@ pub fn point_of(
     reference: Option<&Image>,
 ) -> SeriesPoint {
     let est: ErrorEstimate = snap.error();
-    let true_error = reference.and_then(|r| compare(&snap.mean, r));
+    let true_error = reference.and_then(|r| true_error(&snap.mean, r));
     let rel = true_error.map_or(est.rel_mse, |e| e.rel_mse);
     SeriesPoint {
         seconds,

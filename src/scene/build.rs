@@ -49,19 +49,6 @@ impl BuildLimits {
             ..BuildLimits::default()
         }
     }
-
-    /// These limits for the scene a request names: a bundled scene (by
-    /// name) reads the bundled files, any other the asset folder.
-    pub fn for_scene(&self, scene: &serde_json::Value) -> Self {
-        if scene.is_string() {
-            BuildLimits {
-                asset_root: Some(AssetRoot::bundled()),
-                ..self.clone()
-            }
-        } else {
-            self.clone()
-        }
-    }
 }
 
 fn v3(v: DVec3) -> Vec3 {
@@ -322,37 +309,67 @@ fn material(m: &MaterialDesc) -> Material {
     }
 }
 
-/// Reads every file the scene names, as [`build`] would, without building:
-/// a missing or refused file, an unsupported extension, too many
-/// triangles or a missing camera are found here.
-pub fn check_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneError> {
+/// The glTF files of a scene, imported once: what [`import_files`] read
+/// for each shape (None for shapes that name no file), which
+/// [`build_imported`] then builds from without reading them again.
+#[derive(Clone, Debug, Default)]
+pub struct Imports(Vec<Option<super::gltf::Import>>);
+
+/// Reads every file the scene names, as the build needs them: a missing or
+/// refused file, an unsupported extension, too many triangles or a missing
+/// camera are found here, before any building.
+pub fn import_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<Imports, SceneError> {
     let mut triangles = triangle_count(desc);
+    if triangles > limits.max_triangles {
+        return Err(SceneError::too_large(
+            "/shapes",
+            format!(
+                "the scene has {triangles} triangles, more than the limit of {}",
+                limits.max_triangles
+            ),
+        ));
+    }
     let mut camera = None;
+    let mut imports = Vec::with_capacity(desc.shapes.len());
     for (i, sd) in desc.shapes.iter().enumerate() {
-        if let ShapeDesc::Gltf(g) = sd {
-            let path = format!("/shapes/{i}");
-            let Some(root) = &limits.asset_root else {
-                return Err(SceneError::unsupported(
-                    format!("{path}/file"),
-                    "gltf shapes need a folder to read files from; this scene was given none",
-                ));
-            };
-            let m = sd.transform(&path)?;
-            let budget = limits.max_triangles.saturating_sub(triangles);
-            let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
-            triangles += imp.triangle_count();
-            camera = camera.or(imp.camera);
+        let ShapeDesc::Gltf(g) = sd else {
+            imports.push(None);
+            continue;
+        };
+        let path = format!("/shapes/{i}");
+        let Some(root) = &limits.asset_root else {
+            return Err(SceneError::unsupported(
+                format!("{path}/file"),
+                "gltf shapes need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
+            ));
+        };
+        let m = sd.transform(&path)?;
+        let budget = limits.max_triangles.saturating_sub(triangles);
+        let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
+        triangles += imp.triangle_count();
+        if camera.is_none() {
+            camera = imp.camera.clone();
         }
+        imports.push(Some(imp));
     }
     if desc.camera.is_none() {
         gltf_camera_of(camera, desc.resolution())?;
     }
-    Ok(())
+    Ok(Imports(imports))
 }
 
-/// Builds the render scene. `limits` bounds its size.
+/// Validates, imports the scene's files and builds: for a description made
+/// in code. A parsed scene ([`super::SceneSource::load`]) is already
+/// validated and imported and goes to [`build_imported`].
 pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError> {
     desc.validate()?;
+    let imports = import_files(desc, limits)?;
+    build_imported(desc, imports)
+}
+
+/// Builds the render scene of a validated description from its imported
+/// files (which [`import_files`] checked against the limits).
+pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, SceneError> {
     let names: Vec<&String> = desc.materials.keys().collect();
     let materials: Vec<Material> = desc.materials.values().map(material).collect();
     let mut b = Builder {
@@ -373,20 +390,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         hi: DVec3::splat(f64::NEG_INFINITY),
     };
 
-    // Count triangles before allocating any.
-    let total = triangle_count(desc);
-    if total > limits.max_triangles {
-        return Err(SceneError::too_large(
-            "/shapes",
-            format!(
-                "the scene has {total} triangles, more than the limit of {}",
-                limits.max_triangles
-            ),
-        ));
-    }
-
     let mut gltf_camera = None;
-    let mut triangles = total;
     for (i, sd) in desc.shapes.iter().enumerate() {
         let path = format!("/shapes/{i}");
         let surface = sd.surface();
@@ -499,16 +503,10 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                 b.disk_shape.push(shape);
                 Some(Emitter::Disk(disk))
             }
-            ShapeDesc::Gltf(g) => {
-                let Some(root) = &limits.asset_root else {
-                    return Err(SceneError::unsupported(
-                        format!("{path}/file"),
-                        "gltf shapes need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
-                    ));
-                };
-                let budget = limits.max_triangles.saturating_sub(triangles);
-                let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
-                triangles += imp.triangle_count();
+            ShapeDesc::Gltf(_) => {
+                let imp = imports.0.get_mut(i).and_then(Option::take).ok_or_else(|| {
+                    SceneError::invalid(format!("{path}/file"), "the file was not imported")
+                })?;
                 if gltf_camera.is_none() {
                     gltf_camera = imp.camera.clone();
                 }

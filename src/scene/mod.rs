@@ -21,15 +21,17 @@ mod build;
 mod bundled;
 mod desc;
 pub mod gltf;
+mod source;
 mod transform;
 
 pub use assets::AssetRoot;
-pub use build::{build, check_files, triangle_count, BuildLimits};
+pub use build::{build, build_imported, import_files, triangle_count, BuildLimits, Imports};
 pub use bundled::{
     bundled, bundled_asset, bundled_reference, BundledReference, BUNDLED, BUNDLED_ASSETS,
     REFERENCES,
 };
 pub use desc::*;
+pub use source::{Loaded, SceneSource};
 
 /// Why a scene was rejected, and where.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,6 +51,8 @@ pub enum SceneErrorKind {
     Unsupported,
     /// Over a configured limit (triangles, resolution).
     TooLarge,
+    /// Names a bundled scene that does not exist.
+    Unknown,
 }
 
 impl SceneError {
@@ -73,6 +77,13 @@ impl SceneError {
             kind: SceneErrorKind::TooLarge,
         }
     }
+    pub fn unknown(path: impl Into<String>, message: impl Into<String>) -> Self {
+        SceneError {
+            path: path.into(),
+            message: message.into(),
+            kind: SceneErrorKind::Unknown,
+        }
+    }
     /// The same error under a parent pointer (e.g. `/scene`).
     pub fn under(mut self, prefix: &str) -> Self {
         self.path = format!("{prefix}{}", self.path);
@@ -82,40 +93,44 @@ impl SceneError {
 
 /// Parses and builds in one step.
 pub fn load_str(text: &str, limits: &BuildLimits) -> Result<crate::render::Scene, SceneError> {
-    build(&parse_str(text)?, limits)
+    let desc = parse_str(text)?;
+    let imports = import_files(&desc, limits)?;
+    build_imported(&desc, imports)
 }
 
 /// Parses a scene from JSON text.
-pub fn parse_str(text: &str) -> Result<SceneDesc, SceneError> {
-    let value: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| SceneError::invalid("", e.to_string()))?;
-    parse_value(&value)
-}
-
-/// Parses a scene from an already-parsed JSON value.
 ///
-/// Tagged objects (shapes, materials, lights) are read in two steps — the
-/// `type`, then the fields of that type — so that an error deep inside one
-/// still carries its full JSON pointer.
-pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
+/// The text is read straight into the typed description: shapes, materials
+/// and lights are first taken as raw slices of the text, then each is read
+/// by its `type`. A mesh (which can be millions of numbers) goes from the
+/// text to its arrays directly; the small objects go through a
+/// `serde_json::Value` so that an error deep inside one still carries its
+/// full JSON pointer.
+pub fn parse_str(text: &str) -> Result<SceneDesc, SceneError> {
+    use serde_json::value::RawValue;
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]
-    struct Raw {
+    struct Raw<'a> {
         #[serde(default)]
         camera: Option<CameraDesc>,
-        #[serde(default)]
-        materials: std::collections::BTreeMap<String, serde_json::Value>,
-        #[serde(default)]
-        shapes: Vec<serde_json::Value>,
-        #[serde(default)]
-        lights: Vec<serde_json::Value>,
+        #[serde(default, borrow)]
+        materials: std::collections::BTreeMap<String, &'a RawValue>,
+        #[serde(default, borrow)]
+        shapes: Vec<&'a RawValue>,
+        #[serde(default, borrow)]
+        lights: Vec<&'a RawValue>,
     }
-    let raw: Raw = typed(value, "")?;
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let raw: Raw = serde_path_to_error::deserialize(de).map_err(from_serde)?;
+    let value = |raw: &RawValue, path: &str| -> Result<serde_json::Value, SceneError> {
+        serde_json::from_str(raw.get()).map_err(|e| SceneError::invalid(path, e.to_string()))
+    };
     let mut materials = std::collections::BTreeMap::new();
-    for (name, v) in &raw.materials {
+    for (name, r) in &raw.materials {
         let path = format!("/materials/{}", name.replace('~', "~0").replace('/', "~1"));
-        let body = untag(v);
-        let m = match tag(v, &path, &MATERIAL_TYPES)? {
+        let v = value(r, &path)?;
+        let body = untag(v.clone());
+        let m = match tag(&v, &path, &MATERIAL_TYPES)? {
             "diffuse" => MaterialDesc::Diffuse(typed(&body, &path)?),
             "conductor" => MaterialDesc::Conductor(typed(&body, &path)?),
             "dielectric" => MaterialDesc::Dielectric(typed(&body, &path)?),
@@ -124,30 +139,32 @@ pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
         materials.insert(name.clone(), m);
     }
     let mut shapes = Vec::with_capacity(raw.shapes.len());
-    for (i, v) in raw.shapes.iter().enumerate() {
+    for (i, r) in raw.shapes.iter().enumerate() {
         let path = format!("/shapes/{i}");
-        let body = untag(v);
-        shapes.push(
-            match tag(
-                v,
-                &path,
-                &["quad", "cube", "disk", "sphere", "mesh", "gltf"],
-            )? {
-                "quad" => ShapeDesc::Quad(typed(&body, &path)?),
-                "cube" => ShapeDesc::Cube(typed(&body, &path)?),
-                "disk" => ShapeDesc::Disk(typed(&body, &path)?),
-                "sphere" => ShapeDesc::Sphere(typed(&body, &path)?),
-                "mesh" => ShapeDesc::Mesh(typed(&body, &path)?),
-                _ => ShapeDesc::Gltf(typed(&body, &path)?),
-            },
-        );
+        let kinds = ["quad", "cube", "disk", "sphere", "mesh", "gltf"];
+        if shape_type(r.get()).as_deref() == Some("mesh") {
+            shapes.push(ShapeDesc::Mesh(mesh_from_text(r.get(), &path)?));
+            continue;
+        }
+        let v = value(r, &path)?;
+        let body = untag(v.clone());
+        shapes.push(match tag(&v, &path, &kinds)? {
+            "quad" => ShapeDesc::Quad(typed(&body, &path)?),
+            "cube" => ShapeDesc::Cube(typed(&body, &path)?),
+            "disk" => ShapeDesc::Disk(typed(&body, &path)?),
+            "sphere" => ShapeDesc::Sphere(typed(&body, &path)?),
+            "mesh" => ShapeDesc::Mesh(typed(&body, &path)?),
+            _ => ShapeDesc::Gltf(typed(&body, &path)?),
+        });
     }
     let mut lights = Vec::with_capacity(raw.lights.len());
-    for (i, v) in raw.lights.iter().enumerate() {
+    for (i, r) in raw.lights.iter().enumerate() {
         let path = format!("/lights/{i}");
-        lights.push(match tag(v, &path, &["point", "environment"])? {
-            "point" => LightDesc::Point(typed(&untag(v), &path)?),
-            _ => LightDesc::Environment(typed(&untag(v), &path)?),
+        let v = value(r, &path)?;
+        let body = untag(v.clone());
+        lights.push(match tag(&v, &path, &["point", "environment"])? {
+            "point" => LightDesc::Point(typed(&body, &path)?),
+            _ => LightDesc::Environment(typed(&body, &path)?),
         });
     }
     let desc = SceneDesc {
@@ -158,6 +175,53 @@ pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
     };
     desc.validate()?;
     Ok(desc)
+}
+
+/// Parses a scene from an already-parsed JSON value (for scenes made in
+/// code, e.g. tests; requests and files go through [`parse_str`]).
+pub fn parse_value(value: &serde_json::Value) -> Result<SceneDesc, SceneError> {
+    parse_str(&value.to_string())
+}
+
+/// The `type` string of an object's text, if it has one (other keys are
+/// skipped without being built).
+fn shape_type(text: &str) -> Option<String> {
+    #[derive(serde::Deserialize)]
+    struct Tagged {
+        #[serde(rename = "type")]
+        kind: Option<String>,
+    }
+    if !text.trim_start().starts_with('{') {
+        return None;
+    }
+    serde_json::from_str::<Tagged>(text).ok()?.kind
+}
+
+/// A `mesh` shape read from its text straight into its arrays.
+fn mesh_from_text(text: &str, path: &str) -> Result<MeshShape, SceneError> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Wire {
+        #[serde(rename = "type")]
+        _kind: serde::de::IgnoredAny,
+        material: Option<String>,
+        emission: Option<Color>,
+        positions: Vec<[f64; 3]>,
+        indices: Vec<[u32; 3]>,
+        normals: Option<Vec<[f64; 3]>>,
+        #[serde(default)]
+        transform: Option<serde_json::Value>,
+    }
+    let de = &mut serde_json::Deserializer::from_str(text);
+    let w: Wire = serde_path_to_error::deserialize(de).map_err(|e| from_serde(e).under(path))?;
+    Ok(MeshShape {
+        material: w.material,
+        emission: w.emission,
+        positions: w.positions,
+        indices: w.indices,
+        normals: w.normals,
+        transform: w.transform,
+    })
 }
 
 /// The `type` of a tagged object, checked against the known kinds.
@@ -192,8 +256,7 @@ fn tag(
 }
 
 /// The object without its `type`.
-fn untag(v: &serde_json::Value) -> serde_json::Value {
-    let mut v = v.clone();
+fn untag(mut v: serde_json::Value) -> serde_json::Value {
     if let Some(o) = v.as_object_mut() {
         o.remove("type");
     }
@@ -209,6 +272,11 @@ fn typed<T: serde::de::DeserializeOwned>(
 }
 
 fn from_serde(e: serde_path_to_error::Error<serde_json::Error>) -> SceneError {
+    // Bad JSON is the document's fault, wherever the reader stopped (the
+    // message gives the line and column).
+    if e.inner().is_syntax() || e.inner().is_eof() {
+        return SceneError::invalid("", e.into_inner().to_string());
+    }
     let pointer = pointer_of(e.path());
     SceneError::invalid(pointer, e.inner().to_string())
 }

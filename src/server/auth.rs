@@ -19,21 +19,16 @@
 //! a key of this run) and accepted, so a page needs no other code path.
 //!
 //! `GET /healthz`, the dashboard's own files and `/openapi.yaml` are always
-//! open: the dashboard has to load before it can ask for the token.
+//! open: the dashboard has to load before it can ask for the token. The
+//! routes that mint share tokens are in `share.rs`.
 
 use super::error::ApiError;
-use super::model::rfc3339;
-use super::routes::job_id;
 use super::AppState;
-use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, Request, State};
-use axum::http::{header, Method, StatusCode, Uri};
+use axum::extract::{Request, State};
+use axum::http::{header, Method, Uri};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use axum::Json;
 use hmac::{Hmac, Mac};
-use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use std::time::{SystemTime, UNIX_EPOCH};
 use subtle::ConstantTimeEq;
@@ -354,107 +349,6 @@ pub async fn check(State(state): State<AppState>, mut req: Request, next: Next) 
         .into_response();
     }
     next.run(req).await
-}
-
-#[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct ShareRequest {
-    ttl_s: Option<u64>,
-}
-
-fn share_request(body: Result<Bytes, BytesRejection>) -> Result<u64, ApiError> {
-    let body = body.map_err(|e| ApiError::BadRequest {
-        code: "invalid_body",
-        message: e.body_text(),
-    })?;
-    let req: ShareRequest = if body.iter().all(u8::is_ascii_whitespace) {
-        ShareRequest::default()
-    } else {
-        let de = &mut serde_json::Deserializer::from_slice(&body);
-        serde_path_to_error::deserialize(de).map_err(|e| {
-            let path = e.path().to_string();
-            let inner = e.into_inner();
-            if inner.is_syntax() || inner.is_eof() {
-                ApiError::BadRequest {
-                    code: "malformed_json",
-                    message: format!("the body is not JSON: {inner}"),
-                }
-            } else {
-                let path = if path == "." {
-                    String::new()
-                } else {
-                    format!("/{}", path.replace('.', "/"))
-                };
-                ApiError::unprocessable("invalid_request", path, inner.to_string())
-            }
-        })?
-    };
-    let ttl = req.ttl_s.unwrap_or(DEFAULT_TTL_S);
-    if ttl == 0 || ttl > MAX_TTL_S {
-        return Err(ApiError::unprocessable(
-            "invalid_request",
-            "/ttl_s",
-            format!("ttl_s must be between 1 and {MAX_TTL_S} seconds"),
-        ));
-    }
-    Ok(ttl)
-}
-
-fn expiry(ttl: u64) -> (u64, String) {
-    let exp = unix_now().saturating_add(ttl);
-    (
-        exp,
-        rfc3339(i64::try_from(exp).unwrap_or(i64::MAX / 1000) * 1000),
-    )
-}
-
-/// `POST /v1/jobs/{id}/share`: read-only URLs of one job.
-pub async fn share_job(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-    body: Result<Bytes, BytesRejection>,
-) -> Result<Response, ApiError> {
-    let id = job_id(&id)?;
-    let ttl = share_request(body)?;
-    // Only an existing job: a share URL of nothing would only confuse.
-    super::routes::view(&state, id).await?;
-    let (exp, at) = expiry(ttl);
-    let token = state.auth.sign(Resource::Job(id), exp);
-    let url = |p: &str| format!("/v1/jobs/{id}{p}?token={token}");
-    let body = serde_json::json!({
-        "token": token,
-        "scope": "read",
-        "expires_at": at,
-        "expires_in_s": ttl,
-        "urls": {
-            "job": url(""),
-            "image_png": url("/image.png"),
-            "image_exr": url("/image.exr"),
-            "frames": url("/frames"),
-            "events": url("/events"),
-            "report": url("/report"),
-            "report_svg": url("/report.svg"),
-        }
-    });
-    Ok((StatusCode::OK, Json(body)).into_response())
-}
-
-/// `POST /v1/events/share`: a read-only URL of the stream of every job.
-pub async fn share_events(
-    State(state): State<AppState>,
-    body: Result<Bytes, BytesRejection>,
-) -> Result<Response, ApiError> {
-    let ttl = share_request(body)?;
-    let (exp, at) = expiry(ttl);
-    let token = state.auth.sign(Resource::Events, exp);
-    let body = serde_json::json!({
-        "token": token,
-        "scope": "read",
-        "expires_at": at,
-        "expires_in_s": ttl,
-        "url": format!("/v1/events?token={token}"),
-    });
-    Ok((StatusCode::OK, Json(body)).into_response())
 }
 
 #[cfg(test)]

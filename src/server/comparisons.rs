@@ -6,31 +6,38 @@
 //! jobs can be followed, streamed and canceled like any other.
 
 use super::error::ApiError;
+use super::http::parse_json;
+use super::http::{created, svg_response, JsonBody, PathText};
 use super::model::{now_ms, rfc3339, Status};
 use super::reference::{self, ReferenceSpec};
-use super::routes::{self, job_id};
-use super::store::NewJob;
-use super::{submit, AppState};
+use super::submit::{self, Valid};
+use super::AppState;
 use crate::render::{SamplerKind, Settings, Strategy};
-use crate::report::comparison::{applicable, rank, reference_settings, Row};
-use crate::scene::LightDesc;
-use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, State};
-use axum::http::HeaderMap;
+use crate::report::ranking::{applicable, rank, reference_settings, Row};
+use axum::extract::State;
 use axum::response::Response;
-use axum::Json;
+use axum::routing::{get, post};
+use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
 use serde_json::Value;
 use uuid::Uuid;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/comparisons", post(create))
+        .route("/v1/comparisons/{id}", get(get_one))
+        .route("/v1/comparisons/{id}/report.svg", get(svg))
+}
 
 /// The request: a job request's scene, settings (whose `spp` and/or
 /// `time_limit_s` are every combination's budget) and priority, plus what
 /// to compare.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ComparisonRequest {
-    scene: Value,
+struct ComparisonRequest<'a> {
+    #[serde(borrow)]
+    scene: &'a RawValue,
     #[serde(default)]
     settings: Option<Value>,
     #[serde(default)]
@@ -76,45 +83,59 @@ fn invalid(path: &str, message: impl Into<String>) -> ApiError {
     ApiError::unprocessable("invalid_request", path, message)
 }
 
-pub async fn create(
-    State(state): State<AppState>,
-    headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
-) -> Result<Response, ApiError> {
-    if state.is_stopping() {
-        return Err(ApiError::Unavailable {
-            message: "the server is shutting down".into(),
-        });
-    }
-    let body = body.map_err(|e| routes::body_error(&state, e))?;
-    routes::require_json(&headers)?;
-    let limits = state.config.limits.clone();
-    let build = state.config.build_limits();
-    let (req, valid, point_lights) = tokio::task::spawn_blocking(move || {
-        let value = submit::parse_json(&body)?;
-        if !value.is_object() {
-            return Err(invalid("", "expected a JSON object with \"scene\""));
-        }
-        let req: ComparisonRequest = serde_path_to_error::deserialize(&value)
-            .map_err(|e| invalid(&crate::scene::pointer_of(e.path()), e.inner().to_string()))?;
-        // The scene, settings and limits are checked as for one job.
-        let job = serde_json::json!({
-            "scene": req.scene,
-            "settings": req.settings,
-            "priority": req.priority,
-        });
-        let valid = submit::validate_value(job, &limits, &build)?;
-        let desc = submit::parse_scene(&valid.scene)?;
-        let points = desc
-            .lights
-            .iter()
-            .filter(|l| matches!(l, LightDesc::Point(_)))
-            .count();
-        Ok((req, valid, points))
-    })
-    .await??;
+/// A checked request: the scene and settings as for one job, and what
+/// the comparison runs.
+struct Plan {
+    valid: Valid,
+    strategies: Vec<Strategy>,
+    samplers: Vec<SamplerKind>,
+    skipped: Vec<String>,
+    /// The request's reference, or None: render one of `reference_spp`.
+    reference: Option<ReferenceSpec>,
+    reference_spp: u32,
+}
 
-    let (strategies, mut skipped) = applicable(&req.strategies, point_lights);
+impl Plan {
+    fn jobs(&self) -> usize {
+        self.strategies.len() * self.samplers.len() + usize::from(self.reference.is_none())
+    }
+}
+
+/// `POST /v1/comparisons`.
+async fn create(State(state): State<AppState>, body: JsonBody) -> Result<Response, ApiError> {
+    state.refuse_if_stopping()?;
+    let max_spp = state.config.limits.max_spp;
+    let plan = submit::parse_blocking(&state, body.0, move |body, limits, build| {
+        let req: ComparisonRequest = parse_json(body)?;
+        let valid = submit::check(
+            req.scene,
+            req.settings.as_ref(),
+            req.priority,
+            None,
+            limits,
+            build,
+        )?;
+        plan(req, valid, max_spp)
+    })
+    .await?;
+    if let Some(r) = &plan.reference {
+        reference::check(&state, r, plan.valid.resolution).await?;
+    }
+    state.check_queue_room(plan.jobs()).await?;
+    let stored = queue(&state, plan).await?;
+    let id = Uuid::new_v4();
+    let now = now_ms();
+    let body = serde_json::to_value(&stored).map_err(anyhow::Error::from)?;
+    state.store.insert_comparison(id, now, &body).await?;
+    tracing::info!(%id, jobs = stored.jobs.len(), "comparison queued");
+    let view = view_of(&state, id, stored, now).await?;
+    Ok(created(&format!("/v1/comparisons/{id}"), Json(view)))
+}
+
+/// Which strategies and samplers run, which are skipped and why, and the
+/// reference: checks that need no store.
+fn plan(req: ComparisonRequest, valid: Valid, max_spp: u32) -> Result<Plan, ApiError> {
+    let (strategies, mut skipped) = applicable(&req.strategies, valid.loaded.point_lights());
     if strategies.is_empty() {
         return Err(invalid("/strategies", skipped.join("; ")));
     }
@@ -140,14 +161,11 @@ pub async fn create(
     }
     let reference_spp = req.reference_spp.unwrap_or(DEFAULT_REFERENCE_SPP);
     if req.reference.is_none() {
-        if reference_spp == 0 || reference_spp > state.config.limits.max_spp {
+        if reference_spp == 0 || reference_spp > max_spp {
             return Err(ApiError::unprocessable(
                 "limit_exceeded",
                 "/reference_spp",
-                format!(
-                    "reference_spp must be between 1 and this server's limit of {}",
-                    state.config.limits.max_spp
-                ),
+                format!("reference_spp must be between 1 and this server's limit of {max_spp}"),
             ));
         }
     } else if req.reference_spp.is_some() {
@@ -156,29 +174,39 @@ pub async fn create(
             "reference_spp is for a reference the comparison renders; this one names its own reference",
         ));
     }
-    if let Some(r) = &req.reference {
-        reference::check(&state, r, valid.resolution).await?;
-    }
-    let n = strategies.len() * samplers.len() + usize::from(req.reference.is_none());
-    routes::check_queue_room(&state, n).await?;
+    Ok(Plan {
+        valid,
+        strategies,
+        samplers,
+        skipped,
+        reference: req.reference,
+        reference_spp,
+    })
+}
 
-    let now = now_ms();
-    let job = |settings: Settings, priority: i32, reference: Option<ReferenceSpec>| NewJob {
-        id: Uuid::new_v4(),
-        priority,
-        scene: valid.scene.clone(),
-        scene_name: valid.scene_name.clone(),
-        settings,
-        resolution: valid.resolution,
-        created_at: now,
+/// Queues the comparison's jobs: the reference job first (one priority
+/// higher) when it renders its own, then one per combination. Every job
+/// gets the scene parsed at submission.
+async fn queue(state: &AppState, plan: Plan) -> Result<Stored, ApiError> {
+    let Plan {
+        valid,
+        strategies,
+        samplers,
+        skipped,
         reference,
+        reference_spp,
+    } = plan;
+    let loaded = valid.loaded.clone();
+    let new_job = |settings: Settings, priority: i32, reference: Option<ReferenceSpec>| {
+        valid.new_job(settings, priority, reference)
     };
-    let (reference, reference_job) = match req.reference {
+    let (reference, reference_job) = match reference {
         Some(r) => (r, None),
         None => {
             let settings = reference_settings(&valid.settings, reference_spp);
             let priority = (valid.priority + 1).min(*submit::PRIORITY_RANGE.end());
-            let view = routes::enqueue(&state, job(settings, priority, None)).await?;
+            let job = new_job(settings, priority, None);
+            let view = state.enqueue(job, Some(loaded.clone())).await?;
             (ReferenceSpec::Job(view.id), Some(view.id))
         }
     };
@@ -190,11 +218,8 @@ pub async fn create(
                 sampler,
                 ..valid.settings.clone()
             };
-            let view = routes::enqueue(
-                &state,
-                job(settings, valid.priority, Some(reference.clone())),
-            )
-            .await?;
+            let job = new_job(settings, valid.priority, Some(reference.clone()));
+            let view = state.enqueue(job, Some(loaded.clone())).await?;
             members.push(Member {
                 strategy,
                 sampler,
@@ -202,23 +227,14 @@ pub async fn create(
             });
         }
     }
-    let id = Uuid::new_v4();
-    let stored = Stored {
-        scene: valid.scene_name.clone(),
+    Ok(Stored {
+        scene: valid.source.bundled_name().map(str::to_string),
         settings: valid.settings.clone(),
         reference,
         reference_job,
         jobs: members,
         skipped,
-    };
-    let body = serde_json::to_value(&stored).map_err(anyhow::Error::from)?;
-    state.store.insert_comparison(id, now, &body).await?;
-    tracing::info!(%id, jobs = stored.jobs.len(), "comparison queued");
-    let view = view_of(&state, id, stored, now).await?;
-    Ok(routes::created(
-        &format!("/v1/comparisons/{id}"),
-        Json(view),
-    ))
+    })
 }
 
 /// A member's job state.
@@ -278,13 +294,13 @@ async fn view_of(
     let mut rows = Vec::new();
     let mut statuses = Vec::new();
     if let Some(r) = stored.reference_job {
-        statuses.push(routes::view(state, r).await?.status);
+        statuses.push(state.view(r).await?.status);
     }
     for m in &stored.jobs {
-        let v = routes::view(state, m.job).await?;
+        let v = state.view(m.job).await?;
         statuses.push(v.status);
         if v.status == Status::Completed {
-            let series = routes::series_of(state, &v).await?;
+            let series = state.series_of(&v).await?;
             if let Some(last) = series.last() {
                 rows.push(Row::of(&series, last, v.progress.spp, None));
             }
@@ -328,9 +344,9 @@ async fn view_of(
     })
 }
 
-pub async fn get(
+async fn get_one(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    PathText(id): PathText,
 ) -> Result<Json<serde_json::Value>, ApiError> {
     let (id, stored, created) = load(&state, &id).await?;
     let view = view_of(&state, id, stored, created).await?;
@@ -340,19 +356,16 @@ pub async fn get(
 }
 
 /// Error against time for every combination so far.
-pub async fn svg(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
+async fn svg(State(state): State<AppState>, PathText(id): PathText) -> Result<Response, ApiError> {
     let (_, stored, _) = load(&state, &id).await?;
     let mut all = Vec::new();
     for m in &stored.jobs {
-        let v = routes::view(&state, job_id(&m.job.to_string())?).await?;
-        all.push(routes::series_of(&state, &v).await?);
+        let v = state.view(m.job).await?;
+        all.push(state.series_of(&v).await?);
     }
     let title = format!(
         "{}: RMSE against render time",
         stored.scene.as_deref().unwrap_or("comparison")
     );
-    Ok(routes::svg_response(crate::report::svg::plot(&all, &title)))
+    Ok(svg_response(crate::report::svg::plot(&all, &title)))
 }

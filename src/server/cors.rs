@@ -62,6 +62,17 @@ impl Policy {
         Ok(Policy::List(list))
     }
 
+    /// Whether pages of `origin` may call the API.
+    pub fn allows(&self, origin: &str) -> bool {
+        match self {
+            Policy::None => false,
+            Policy::Any => true,
+            Policy::List(list) => list
+                .iter()
+                .any(|o| o.as_bytes().eq_ignore_ascii_case(origin.as_bytes())),
+        }
+    }
+
     /// The layer, or None when cross-origin access is off.
     pub fn layer(&self) -> Option<CorsLayer> {
         let origin = match self {

@@ -15,10 +15,16 @@ pub enum ApiError {
     Unauthorized { message: String, challenge: String },
     /// 403: a valid share token used for more than reading.
     Forbidden { message: String, challenge: String },
+    /// 403: a request this server refuses whatever the token: a `Host`
+    /// that is not this loopback server's, or a state change from a web
+    /// page of another origin.
+    Refused { code: &'static str, message: String },
     /// 404: no such route, job or image.
     NotFound { code: &'static str, message: String },
     /// 405: the route exists, the method does not.
     MethodNotAllowed { message: String },
+    /// 408: the client did not send its body in time.
+    Timeout { message: String },
     /// 409: the job is not in a state that allows this.
     Conflict { code: &'static str, message: String },
     /// 413: the body is over the configured limit.
@@ -35,6 +41,9 @@ pub enum ApiError {
     QueueFull { message: String },
     /// 503: the server is shutting down.
     Unavailable { message: String },
+    /// 503: the data folder cannot be written (read-only, full, gone); the
+    /// cause is logged.
+    Storage(anyhow::Error),
     /// 500: our fault; the cause is logged, not sent.
     Internal(anyhow::Error),
 }
@@ -77,14 +86,16 @@ impl ApiError {
             ApiError::BadRequest { .. } => StatusCode::BAD_REQUEST,
             ApiError::Unauthorized { .. } => StatusCode::UNAUTHORIZED,
             ApiError::Forbidden { .. } => StatusCode::FORBIDDEN,
+            ApiError::Refused { .. } => StatusCode::FORBIDDEN,
             ApiError::NotFound { .. } => StatusCode::NOT_FOUND,
             ApiError::MethodNotAllowed { .. } => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::Timeout { .. } => StatusCode::REQUEST_TIMEOUT,
             ApiError::Conflict { .. } => StatusCode::CONFLICT,
             ApiError::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::QueueFull { .. } => StatusCode::TOO_MANY_REQUESTS,
-            ApiError::Unavailable { .. } => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Unavailable { .. } | ApiError::Storage(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -96,9 +107,11 @@ impl IntoResponse for ApiError {
         let (code, message, path): (&str, &str, Option<&str>) = match &self {
             ApiError::BadRequest { code, message }
             | ApiError::NotFound { code, message }
+            | ApiError::Refused { code, message }
             | ApiError::Conflict { code, message } => (code, message, None),
             ApiError::Unauthorized { message, .. } => ("unauthorized", message, None),
             ApiError::Forbidden { message, .. } => ("forbidden", message, None),
+            ApiError::Timeout { message } => ("request_timeout", message, None),
             ApiError::MethodNotAllowed { message } => ("method_not_allowed", message, None),
             ApiError::PayloadTooLarge { message } => ("payload_too_large", message, None),
             ApiError::UnsupportedMediaType { message } => ("unsupported_media_type", message, None),
@@ -109,6 +122,14 @@ impl IntoResponse for ApiError {
             } => (code, message, path.as_deref()),
             ApiError::QueueFull { message } => ("queue_full", message, None),
             ApiError::Unavailable { message } => ("shutting_down", message, None),
+            ApiError::Storage(cause) => {
+                tracing::error!(error = format!("{cause:#}"), "storage fault");
+                (
+                    "storage_unavailable",
+                    "the server cannot write its data folder right now; try again later",
+                    None,
+                )
+            }
             ApiError::Internal(cause) => {
                 tracing::error!(error = format!("{cause:#}"), "internal error");
                 ("internal", "internal server error", None)
@@ -136,7 +157,7 @@ impl IntoResponse for ApiError {
                 resp.headers_mut().insert(header::WWW_AUTHENTICATE, v);
             }
         }
-        if matches!(self, ApiError::QueueFull { .. }) {
+        if matches!(self, ApiError::QueueFull { .. } | ApiError::Storage(_)) {
             resp.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
         }
@@ -146,14 +167,56 @@ impl IntoResponse for ApiError {
 
 impl From<sqlx::Error> for ApiError {
     fn from(e: sqlx::Error) -> Self {
-        ApiError::Internal(anyhow::Error::new(e).context("store"))
+        if is_storage_fault_sql(&e) {
+            ApiError::Storage(anyhow::Error::new(e).context("store"))
+        } else {
+            ApiError::Internal(anyhow::Error::new(e).context("store"))
+        }
     }
 }
 
 impl From<std::io::Error> for ApiError {
     fn from(e: std::io::Error) -> Self {
-        ApiError::Internal(anyhow::Error::new(e).context("file"))
+        if is_storage_fault_io(&e) {
+            ApiError::Storage(anyhow::Error::new(e).context("file"))
+        } else {
+            ApiError::Internal(anyhow::Error::new(e).context("file"))
+        }
     }
+}
+
+/// Whether an I/O error is the data folder refusing writes (read-only,
+/// full, no permission), not a bug.
+pub fn is_storage_fault_io(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind as K;
+    matches!(
+        e.kind(),
+        K::ReadOnlyFilesystem | K::StorageFull | K::QuotaExceeded | K::PermissionDenied
+    )
+}
+
+/// The same for SQLite: read-only, full, I/O error, cannot open.
+pub fn is_storage_fault_sql(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Io(io) => is_storage_fault_io(io),
+        sqlx::Error::Database(d) => {
+            // The primary result code is the low byte of the extended one.
+            let code = d.code().and_then(|c| c.parse::<i32>().ok()).unwrap_or(0) & 0xff;
+            // SQLITE_PERM 3, READONLY 8, IOERR 10, FULL 13, CANTOPEN 14.
+            matches!(code, 3 | 8 | 10 | 13 | 14)
+        }
+        _ => false,
+    }
+}
+
+/// Whether any cause in an error chain is a storage fault.
+pub fn is_storage_fault(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(is_storage_fault_io)
+            || c.downcast_ref::<sqlx::Error>()
+                .is_some_and(is_storage_fault_sql)
+    })
 }
 
 impl From<tokio::task::JoinError> for ApiError {
@@ -164,6 +227,10 @@ impl From<tokio::task::JoinError> for ApiError {
 
 impl From<anyhow::Error> for ApiError {
     fn from(e: anyhow::Error) -> Self {
-        ApiError::Internal(e)
+        if is_storage_fault(&e) {
+            ApiError::Storage(e)
+        } else {
+            ApiError::Internal(e)
+        }
     }
 }

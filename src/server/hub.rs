@@ -8,12 +8,14 @@
 //! unfinished jobs; a client too slow to keep up gets a `lagged` event and
 //! should fetch `GET /v1/jobs` again.
 
-use super::jobs::Live;
 use super::model::{JobView, Status};
+use super::worker::Live;
 use super::AppState;
 use axum::extract::State;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
 use futures::StreamExt;
 use std::convert::Infallible;
 use std::sync::atomic::Ordering;
@@ -55,6 +57,10 @@ fn progress(v: &JobView) -> Option<Note> {
     )
 }
 
+pub fn router() -> Router<AppState> {
+    Router::new().route("/v1/events", get(events))
+}
+
 /// Publishes a live job's changes until it finishes or leaves memory.
 pub fn follow(tx: broadcast::Sender<Note>, live: &Live) {
     let mut rx = live.state.subscribe();
@@ -85,7 +91,7 @@ pub fn follow(tx: broadcast::Sender<Note>, live: &Live) {
 }
 
 /// `GET /v1/events`.
-pub async fn events(State(state): State<AppState>) -> Response {
+async fn events(State(state): State<AppState>) -> Response {
     // Subscribe before the snapshot, so no change falls in between.
     let mut sub = state.hub.subscribe();
     let mut jobs: Vec<JobView> = state

@@ -1,609 +1,249 @@
-//! The queue and the workers. Each worker claims a job from the store, then
-//! parses, builds and renders it on a blocking thread inside the shared rayon
-//! pool; the render's observer publishes progress and frames through watch
-//! channels (latest wins), each frame encoded once for every client.
+//! `/v1/jobs`: submit, list, read, cancel; a job's images and its
+//! convergence report. (The streams of a job are in `streams.rs`, its share
+//! URLs in `share.rs`, the renders in `worker.rs`.)
 
-use super::model::{now_ms, rfc3339, ErrorView, JobFailure, JobView, ProgressView, Status};
-use super::reference;
-use super::store::{Claimed, Finish};
-use super::submit::parse_scene;
-use super::{AppState, Inner};
-use crate::render::{self, Film, Image, Observer, PassOptions, Progress, Settings};
-use crate::report::{EfficiencyBasis, Series};
-use crate::scene::BuildLimits;
-use bytes::Bytes;
-use std::panic::AssertUnwindSafe;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use super::error::ApiError;
+use super::http::{created, svg_response, ApiQuery, Format, JobId, JsonBody};
+use super::model::{now_ms, rfc3339, JobView, ProgressView, Status};
+use super::reference::{self, ReferenceSpec};
+use super::{submit, worker, AppState};
+use crate::report::Series;
+use axum::body::{Body, Bytes};
+use axum::extract::State;
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use serde::Deserialize;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
 use uuid::Uuid;
 
-/// One published frame: the PNG encoded once, the EXR on first request.
-pub struct Frame {
-    /// 1, 2, ... within the job's run.
-    pub seq: u64,
-    pub spp: u32,
-    pub png: Bytes,
-    mean: Image,
-    exr: OnceLock<Result<Bytes, String>>,
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/jobs", get(list_jobs).post(create_job))
+        .route("/v1/jobs/{id}", get(get_job).delete(cancel_job))
+        .route("/v1/jobs/{id}/image.png", get(image_png))
+        .route("/v1/jobs/{id}/image.exr", get(image_exr))
+        .route("/v1/jobs/{id}/report", get(job_report))
+        .route("/v1/jobs/{id}/report.svg", get(job_report_svg))
 }
 
-impl Frame {
-    pub fn new(seq: u64, spp: u32, mean: Image) -> Result<Frame, crate::image::ImageError> {
-        let png = Bytes::from(crate::image::encode_png(&mean, 0.0)?);
-        Ok(Frame {
-            seq,
-            spp,
-            png,
-            mean,
-            exr: OnceLock::new(),
-        })
+async fn create_job(State(state): State<AppState>, body: JsonBody) -> Result<Response, ApiError> {
+    let r = create(&state, body.0).await;
+    if r.is_err() {
+        state.metrics.jobs_rejected.fetch_add(1, Ordering::Relaxed);
     }
-
-    /// The EXR of the frame, encoded by the first caller (call from a
-    /// blocking thread).
-    pub fn exr_blocking(&self) -> Result<Bytes, String> {
-        self.exr
-            .get_or_init(|| {
-                crate::image::encode_exr(&self.mean)
-                    .map(Bytes::from)
-                    .map_err(|e| e.to_string())
-            })
-            .clone()
-    }
-
-    pub fn exr_ready(&self) -> Option<Bytes> {
-        self.exr.get().and_then(|r| r.as_ref().ok().cloned())
-    }
+    r
 }
 
-/// A job that is not finished: queued or running. Streams subscribe here.
-pub struct Live {
-    pub id: Uuid,
-    pub cancel: AtomicBool,
-    pub state: watch::Sender<JobView>,
-    pub frame: watch::Sender<Option<Arc<Frame>>>,
-    /// The convergence series of the current run.
-    pub series: Mutex<Series>,
-}
-
-impl Live {
-    pub fn new(view: JobView) -> Arc<Live> {
-        Arc::new(Live {
-            id: view.id,
-            cancel: AtomicBool::new(false),
-            series: Mutex::new(empty_series(&view)),
-            state: watch::Sender::new(view),
-            frame: watch::Sender::new(None),
-        })
+async fn create(state: &AppState, body: Bytes) -> Result<Response, ApiError> {
+    state.refuse_if_stopping()?;
+    let valid = submit::check_request(state, body).await?;
+    if let Some(r) = &valid.reference {
+        reference::check(state, r, valid.resolution).await?;
     }
-
-    /// A copy of the series so far.
-    pub fn series(&self) -> Series {
-        self.series
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .clone()
-    }
-}
-
-/// The series of a job before its first pass.
-pub fn empty_series(view: &JobView) -> Series {
-    Series {
-        strategy: view.settings.strategy,
-        sampler: view.settings.sampler,
-        efficiency_basis: if view.reference.is_some() {
-            EfficiencyBasis::TrueRelMse
-        } else {
-            EfficiencyBasis::EstimatedRelMse
-        },
-        points: Vec::new(),
-        overhead_s: 0.0,
-    }
-}
-
-/// A new series point once the render time has grown by this factor, so a
-/// long job keeps a few hundred points, evenly spaced on the log-log plot.
-const POINT_SPACING: f64 = 1.02;
-
-/// Gets a frame's EXR without blocking the async thread.
-pub async fn exr_of(frame: Arc<Frame>) -> Result<Bytes, super::error::ApiError> {
-    if let Some(b) = frame.exr_ready() {
-        return Ok(b);
-    }
-    tokio::task::spawn_blocking(move || frame.exr_blocking())
-        .await?
-        .map_err(|e| super::error::ApiError::Internal(anyhow::anyhow!(e)))
-}
-
-/// Runs jobs until the server stops.
-pub async fn worker(state: AppState, n: usize) {
-    let mut stop = state.shutdown.subscribe();
-    loop {
-        if *stop.borrow() {
-            break;
-        }
-        match state.store.claim_next(now_ms()).await {
-            Ok(Some(job)) => run_job(&state, job).await,
-            Ok(None) => {
-                tokio::select! {
-                    _ = state.wake.notified() => {}
-                    _ = stop.changed() => {}
-                    // A safety net: a missed wake-up costs at most this.
-                    _ = tokio::time::sleep(Duration::from_secs(2)) => {}
-                }
-            }
-            Err(e) => {
-                tracing::error!(worker = n, error = format!("{e:#}"), "cannot claim a job");
-                tokio::time::sleep(Duration::from_secs(1)).await;
-            }
-        }
-    }
-    tracing::debug!(worker = n, "worker stopped");
-}
-
-/// How a render ended, as seen from the blocking thread.
-enum Ran {
-    Done {
-        film: Box<Film>,
-        progress: Progress,
-        cancelled: bool,
-        observer: Box<JobObserver>,
-    },
-    Failed(JobFailure),
-}
-
-async fn run_job(state: &AppState, job: Claimed) {
-    let id = job.id;
-    let live = match state.live_or_load(id).await {
-        Ok(l) => l,
-        Err(e) => {
-            tracing::error!(%id, error = format!("{e:#}"), "cannot load a claimed job");
-            return;
-        }
-    };
-    let started = now_ms();
-    live.state.send_modify(|v| {
-        v.status = Status::Running;
-        v.started_at = Some(rfc3339(started));
-        v.attempts += 1;
-        v.frames = 0;
-        v.progress = ProgressView::queued(&job.settings);
-        v.error_estimate = None;
-    });
-    {
-        let fresh = empty_series(&live.state.borrow());
-        *live.series.lock().unwrap_or_else(|e| e.into_inner()) = fresh;
-    }
-    tracing::info!(%id, "job started");
-    // A reference job's state decides whether its image can be used.
-    let ref_status = match job.reference.as_ref().and_then(|r| r.depends_on()) {
-        Some(ref_id) => match state.store.status(ref_id).await {
-            Ok(s) => s,
-            Err(e) => {
-                tracing::warn!(%id, error = format!("{e:#}"), "cannot read the reference job");
-                None
-            }
-        },
-        None => None,
-    };
-
-    let observer = JobObserver {
-        inner: state.0.clone(),
-        live: live.clone(),
-        settings: job.settings.clone(),
-        interval: state.config.frame_interval,
-        last_frame: None,
-        seq: 0,
-        last_paths: 0,
-        progress: ProgressView::queued(&job.settings),
-        error: None,
-        reference: None,
-        overhead_s: 0.0,
-        last_point_s: 0.0,
-    };
-    let pool = state.pool.clone();
-    let limits: BuildLimits = state.config.build_limits().for_scene(&job.scene);
-    let pass_seconds = state.config.frame_interval.as_secs_f64().clamp(0.02, 0.25);
-    let scene_value = job.scene;
-    let settings = job.settings;
-    let reference = job.reference;
-    let store = state.store.clone();
-    let live2 = live.clone();
-    let handle = tokio::task::spawn_blocking(move || {
-        let run = AssertUnwindSafe(move || {
-            pool.install(|| {
-                let reference = match &reference {
-                    None => Ok(None),
-                    Some(spec) => reference::load(&store, spec, ref_status).map(Some),
-                };
-                execute(
-                    &scene_value,
-                    &settings,
-                    reference,
-                    &limits,
-                    pass_seconds,
-                    observer,
-                    &live2,
-                )
-            })
-        });
-        std::panic::catch_unwind(run).unwrap_or_else(|panic| {
-            let msg = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_default();
-            tracing::error!(%id, panic = msg, "the render panicked");
-            Ran::Failed(JobFailure {
-                code: "internal".into(),
-                message: "the render failed unexpectedly".into(),
-            })
-        })
-    });
-
-    // While it runs, save progress now and then so a listing shows it.
-    let mut rx = live.state.subscribe();
-    let mut handle = handle;
-    let mut last_save = Instant::now();
-    let ran = loop {
-        tokio::select! {
-            r = &mut handle => break r,
-            changed = rx.changed() => {
-                if changed.is_err() { continue; }
-                if last_save.elapsed() >= Duration::from_secs(1) {
-                    last_save = Instant::now();
-                    let v = rx.borrow_and_update().clone();
-                    if let Err(e) = state.store.update_progress(id, &v.progress, v.error_estimate, &v.warnings, v.frames).await {
-                        tracing::warn!(%id, error = format!("{e:#}"), "cannot save progress");
-                    }
-                }
-            }
-        }
-    };
-    let ran = match ran {
-        Ok(r) => r,
-        Err(e) => {
-            tracing::error!(%id, error = %e, "the render task died");
-            Ran::Failed(JobFailure {
-                code: "internal".into(),
-                message: "the render failed unexpectedly".into(),
-            })
-        }
-    };
-    finish_job(state, &live, ran).await;
-}
-
-/// Parse, build and render: everything CPU-bound, on the rayon pool.
-fn execute(
-    scene: &serde_json::Value,
-    settings: &Settings,
-    reference: Result<Option<Image>, String>,
-    limits: &BuildLimits,
-    pass_seconds: f64,
-    mut observer: JobObserver,
-    live: &Live,
-) -> Ran {
-    let fail = |code: &str, message: String| {
-        Ran::Failed(JobFailure {
-            code: code.into(),
-            message,
-        })
-    };
-    if live.cancel.load(Ordering::Relaxed) || observer.inner.stopping.load(Ordering::Relaxed) {
-        return Ran::Done {
-            film: Box::new(Film::new(1, 1)),
-            progress: Progress::default(),
-            cancelled: true,
-            observer: Box::new(observer),
-        };
-    }
-    let desc = match parse_scene(scene) {
-        Ok(d) => d,
-        Err(e) => return fail("invalid_scene", format!("{e:?}")),
-    };
-    let built = match crate::scene::build(&desc, limits) {
-        Ok(s) => s,
-        Err(e) => {
-            let e = e.under("/scene");
-            return fail("invalid_scene", e.to_string());
-        }
-    };
-    let (w, h) = settings
-        .resolution
-        .map_or((built.camera.width, built.camera.height), |[w, h]| (w, h));
-    match reference {
-        Err(message) => return fail("reference_unavailable", message),
-        Ok(Some(img)) if (img.width, img.height) != (w, h) => {
-            return fail(
-                "reference_unavailable",
-                format!(
-                    "the reference is {}×{} but the render is {w}×{h}",
-                    img.width, img.height
-                ),
-            )
-        }
-        Ok(r) => observer.reference = r.map(Arc::new),
-    }
-    let warnings = render::warnings(&built, settings);
-    live.state.send_modify(|v| v.warnings = warnings);
-    let out = render::render(
-        &built,
-        settings,
-        &PassOptions { pass_seconds },
-        &mut observer,
+    state.check_queue_room(1).await?;
+    let job = valid.new_job(
+        valid.settings.clone(),
+        valid.priority,
+        valid.reference.clone(),
     );
-    Ran::Done {
-        film: Box::new(out.film),
-        progress: out.progress,
-        cancelled: out.cancelled,
-        observer: Box::new(observer),
-    }
+    let view = state.enqueue(job, Some(valid.loaded.clone())).await?;
+    Ok(created(&format!("/v1/jobs/{}", view.id), Json(view)))
 }
 
-async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
-    let id = live.id;
-    let user_cancel = live.cancel.load(Ordering::Relaxed);
-    let now = now_ms();
-    if !matches!(ran, Ran::Done { cancelled: true, .. } if !user_cancel) {
-        save_report(state, live).await;
+async fn get_job(
+    State(state): State<AppState>,
+    JobId(id): JobId,
+) -> Result<Json<JobView>, ApiError> {
+    Ok(Json(state.view(id).await?))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ListQuery {
+    status: Option<String>,
+    limit: Option<u32>,
+    offset: Option<u64>,
+}
+
+#[derive(serde::Serialize)]
+struct JobList {
+    jobs: Vec<JobView>,
+    total: u64,
+    limit: u32,
+    offset: u64,
+    next_offset: Option<u64>,
+}
+
+const MAX_PAGE: u32 = 500;
+/// The largest `offset` (SQLite's integers are signed 64-bit).
+pub const MAX_OFFSET: u64 = i64::MAX as u64;
+
+async fn list_jobs(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<ListQuery>,
+) -> Result<Json<JobList>, ApiError> {
+    let bad = |message: String| ApiError::BadRequest {
+        code: "invalid_query",
+        message,
+    };
+    let status = match q.status.as_deref() {
+        None | Some("") => None,
+        Some(s) => Some(Status::parse(s).ok_or_else(|| {
+            bad(format!(
+                "unknown status {s:?}: expected one of queued, running, completed, failed, canceled"
+            ))
+        })?),
+    };
+    let limit = q.limit.unwrap_or(50);
+    if limit == 0 || limit > MAX_PAGE {
+        return Err(bad(format!("limit must be between 1 and {MAX_PAGE}")));
     }
-    let warnings = live.state.borrow().warnings.clone();
-    let outcome = match ran {
-        Ran::Failed(failure) => {
-            tracing::warn!(%id, code = failure.code, message = failure.message, "job failed");
-            let progress = live.state.borrow().progress.clone();
-            let f = Finish {
-                status: Status::Failed,
-                progress: &progress,
-                error_estimate: None,
-                warnings: &warnings,
-                error: Some(&failure),
-                frames: live.state.borrow().frames,
-                has_image: false,
-                at: now,
-            };
-            state
-                .store
-                .finish(id, &f)
-                .await
-                .map(|_| (Status::Failed, Some(failure), progress, None, false))
+    let offset = q.offset.unwrap_or(0);
+    if offset > MAX_OFFSET {
+        return Err(bad(format!("offset must be at most {MAX_OFFSET}")));
+    }
+    let (mut jobs, total) = state.store.list(status, limit, offset).await?;
+    // Unfinished jobs' state is fresher in memory than in the store.
+    for j in &mut jobs {
+        if let Some(live) = state.live(j.id) {
+            *j = live.state.borrow().clone();
         }
-        Ran::Done {
-            cancelled: true, ..
-        } if !user_cancel => {
-            // The server is stopping: the job starts again next time.
-            tracing::info!(%id, "job requeued (shutdown)");
-            if let Err(e) = state.store.requeue(id).await {
-                tracing::error!(%id, error = %e, "cannot requeue");
-            }
+    }
+    let next = offset + jobs.len() as u64;
+    Ok(Json(JobList {
+        jobs,
+        total,
+        limit,
+        offset,
+        next_offset: (next < total).then_some(next),
+    }))
+}
+
+/// `DELETE /v1/jobs/{id}`. One rule: the answer is 200 with the job when
+/// it is canceled afterwards (it was queued or running, or was already
+/// canceled: asking again changes nothing), 409 `not_cancelable` when it
+/// had ended otherwise (completed or failed, also when it finished before
+/// the cancel reached it), and 202 with the job while a running render is
+/// still stopping.
+async fn cancel_job(State(state): State<AppState>, JobId(id): JobId) -> Result<Response, ApiError> {
+    if let Some(live) = state.live(id) {
+        live.cancel.store(true, Ordering::Relaxed);
+        if state.store.cancel_queued(id, now_ms()).await? {
             live.state.send_modify(|v| {
-                v.status = Status::Queued;
-                v.started_at = None;
+                v.status = Status::Canceled;
+                v.finished_at = Some(rfc3339(now_ms()));
+                v.progress = ProgressView::queued(&v.settings);
             });
             state.remove_live(id);
-            return;
+            tracing::info!(%id, "queued job canceled");
+        } else {
+            // Running: the render stops at its next tile; wait for the
+            // worker to save the last frame and record the end.
+            let mut rx = live.state.subscribe();
+            drop(live);
+            let _ = tokio::time::timeout(
+                Duration::from_secs(30),
+                rx.wait_for(|v| v.status.is_terminal()),
+            )
+            .await;
         }
-        Ran::Done {
-            film,
-            progress,
-            cancelled,
-            observer,
-        } => {
-            let status = if cancelled {
-                Status::Canceled
-            } else {
-                Status::Completed
-            };
-            let has_pixels = film.spp > 0 || film.chunk_spp.iter().any(|c| *c > 0);
-            let mut pv = if progress.passes > 0 {
-                ProgressView::from_render(&progress, &observer.settings)
-            } else {
-                observer.progress.clone()
-            };
-            if status == Status::Completed {
-                pv.fraction = 1.0;
-                pv.eta_s = Some(0.0);
-            }
-            let seq = observer.seq;
-            let dir = state.store.job_dir(id);
-            let live2 = live.clone();
-            // The final images: files first, then the store says they exist.
-            let saved =
-                tokio::task::spawn_blocking(move || -> anyhow::Result<Option<ErrorView>> {
-                    if !has_pixels {
-                        return Ok(None);
-                    }
-                    let snap = film.snapshot();
-                    let err = ErrorView::from_estimate(snap.error());
-                    let frame = Arc::new(Frame::new(seq + 1, film.spp, snap.mean)?);
-                    let exr = frame.exr_blocking().map_err(|e| anyhow::anyhow!(e))?;
-                    std::fs::create_dir_all(&dir)?;
-                    write_atomic(&dir.join("image.png"), &frame.png)?;
-                    write_atomic(&dir.join("image.exr"), &exr)?;
-                    live2.frame.send_replace(Some(frame));
-                    Ok(err)
-                })
-                .await;
-            let (err, has_image, frames) = match saved {
-                Ok(Ok(err)) => (err, has_pixels, seq + u64::from(has_pixels)),
-                Ok(Err(e)) => {
-                    tracing::error!(%id, error = format!("{e:#}"), "cannot save the final image");
-                    (None, false, seq)
-                }
-                Err(e) => {
-                    tracing::error!(%id, error = %e, "cannot save the final image");
-                    (None, false, seq)
-                }
-            };
-            if has_image {
-                state
-                    .metrics
-                    .frames_published
-                    .fetch_add(1, Ordering::Relaxed);
-            }
-            let f = Finish {
-                status,
-                progress: &pv,
-                error_estimate: err,
-                warnings: &warnings,
-                error: None,
-                frames,
-                has_image,
-                at: now,
-            };
-            tracing::info!(%id, status = status.as_str(), spp = progress.spp, "job finished");
-            live.state.send_modify(|v| v.frames = frames);
-            state
-                .store
-                .finish(id, &f)
-                .await
-                .map(|_| (status, None, pv, err, has_image))
-        }
+    }
+    let v = state.view(id).await?;
+    match v.status {
+        Status::Canceled => Ok(Json(v).into_response()),
+        Status::Queued | Status::Running => Ok((StatusCode::ACCEPTED, Json(v)).into_response()),
+        s => Err(ApiError::Conflict {
+            code: "not_cancelable",
+            message: format!(
+                "job {id} is {}: it ended before it could be canceled; only queued and running jobs can be",
+                s.as_str()
+            ),
+        }),
+    }
+}
+
+async fn image_png(state: State<AppState>, id: JobId) -> Result<Response, ApiError> {
+    image(state, id, Format::Png).await
+}
+
+async fn image_exr(state: State<AppState>, id: JobId) -> Result<Response, ApiError> {
+    image(state, id, Format::Exr).await
+}
+
+async fn image(
+    State(state): State<AppState>,
+    JobId(id): JobId,
+    format: Format,
+) -> Result<Response, ApiError> {
+    let (bytes, meta) = state.latest_image(id, format).await?;
+    state.metrics.frames_served.fetch_add(1, Ordering::Relaxed);
+    let mut resp = Response::new(Body::from(bytes));
+    let h = resp.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.content_type()),
+    );
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    if let Ok(v) = HeaderValue::from_str(&format!("inline; filename=\"{id}.{}\"", format.ext())) {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    if let Some((seq, spp)) = meta {
+        h.insert("x-frame-seq", HeaderValue::from(seq));
+        h.insert("x-frame-spp", HeaderValue::from(spp));
+    }
+    Ok(resp)
+}
+
+/// A job's convergence report: its series with the job's state.
+#[derive(serde::Serialize)]
+struct JobReport {
+    job: Uuid,
+    status: Status,
+    reference: Option<ReferenceSpec>,
+    #[serde(flatten)]
+    series: Series,
+}
+
+async fn job_report(
+    State(state): State<AppState>,
+    JobId(id): JobId,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let v = state.view(id).await?;
+    let series = state.series_of(&v).await?;
+    let report = JobReport {
+        job: v.id,
+        status: v.status,
+        reference: v.reference,
+        series,
     };
-    match outcome {
-        Ok((status, failure, progress, err, has_image)) => {
-            live.state.send_modify(|v| {
-                v.status = status;
-                v.error = failure;
-                v.progress = progress;
-                if err.is_some() {
-                    v.error_estimate = err;
-                }
-                v.has_image = has_image;
-                v.finished_at = Some(rfc3339(now));
-            });
-        }
-        Err(e) => {
-            // The store could not record the end: the job stays "running"
-            // there and is requeued on the next start.
-            tracing::error!(%id, error = format!("{e:#}"), "cannot record the end of a job");
-        }
-    }
-    state
-        .metrics
-        .running_samples_per_s
-        .lock()
-        .map(|mut m| m.remove(&id))
-        .ok();
-    state.remove_live(id);
+    Ok(Json(
+        serde_json::to_value(report).map_err(anyhow::Error::from)?,
+    ))
 }
 
-/// Keeps the run's series with the job's images, for `GET .../report`.
-async fn save_report(state: &AppState, live: &Live) {
-    let id = live.id;
-    let series = live.series();
-    let dir = state.store.job_dir(id);
-    let r = tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
-        std::fs::create_dir_all(&dir)?;
-        write_atomic(&dir.join("report.json"), &serde_json::to_vec(&series)?)?;
-        Ok(())
-    })
-    .await;
-    match r {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => tracing::error!(%id, error = format!("{e:#}"), "cannot save the report"),
-        Err(e) => tracing::error!(%id, error = %e, "cannot save the report"),
-    }
+async fn job_report_svg(
+    State(state): State<AppState>,
+    JobId(id): JobId,
+) -> Result<Response, ApiError> {
+    let v = state.view(id).await?;
+    let series = state.series_of(&v).await?;
+    let title = format!(
+        "{}: {} against render time",
+        v.scene.as_deref().unwrap_or("job"),
+        if v.reference.is_some() {
+            "RMSE"
+        } else {
+            "estimated RMSE"
+        }
+    );
+    Ok(svg_response(crate::report::svg::plot(&[series], &title)))
 }
 
-/// The stored series of a finished job, if it was saved.
-pub async fn stored_series(state: &AppState, id: Uuid) -> anyhow::Result<Option<Series>> {
-    let path = state.store.job_dir(id).join("report.json");
-    match tokio::fs::read(&path).await {
-        Ok(b) => Ok(Some(serde_json::from_slice(&b)?)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e.into()),
-    }
-}
-
-fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
-}
-
-/// The server's observer of one render.
-pub struct JobObserver {
-    inner: Arc<Inner>,
-    live: Arc<Live>,
-    settings: Settings,
-    interval: Duration,
-    last_frame: Option<Instant>,
-    seq: u64,
-    last_paths: u64,
-    progress: ProgressView,
-    error: Option<ErrorView>,
-    /// What the true error is measured against.
-    reference: Option<Arc<Image>>,
-    /// Seconds this observer spent (snapshots, errors, encoding), taken out
-    /// of the series' render time.
-    overhead_s: f64,
-    /// Render time of the series' last point.
-    last_point_s: f64,
-}
-
-impl Observer for JobObserver {
-    fn on_pass(&mut self, p: &Progress, film: &Film) {
-        let t0 = Instant::now();
-        let done = p.spp_target.is_some_and(|t| p.spp >= t);
-        let due = self.last_frame.is_none_or(|t| t.elapsed() >= self.interval);
-        let seconds = (p.seconds - self.overhead_s).max(1e-9);
-        let record =
-            self.last_point_s == 0.0 || done || seconds >= POINT_SPACING * self.last_point_s;
-        let snap = (record || due && !done).then(|| film.snapshot());
-        if let (true, Some(snap)) = (record, &snap) {
-            let mut point =
-                crate::report::series::point_of(p, seconds, snap, self.reference.as_deref());
-            point.samples_per_s = p.paths as f64 / seconds;
-            self.last_point_s = seconds;
-            let mut series = self.live.series.lock().unwrap_or_else(|e| e.into_inner());
-            series.points.push(point);
-        }
-        self.progress = ProgressView::from_render(p, &self.settings);
-        let m = &self.inner.metrics;
-        m.samples_total
-            .fetch_add(p.paths.saturating_sub(self.last_paths), Ordering::Relaxed);
-        self.last_paths = p.paths;
-        if let Ok(mut rates) = m.running_samples_per_s.lock() {
-            rates.insert(self.live.id, p.samples_per_s);
-        }
-        // The last pass's frame is published by the job's end, with the
-        // final image.
-        let mut frame = None;
-        if let (true, false, Some(snap)) = (due, done, snap) {
-            self.error = ErrorView::from_estimate(snap.error());
-            match Frame::new(self.seq + 1, film.spp, snap.mean) {
-                Ok(f) => {
-                    self.seq += 1;
-                    self.last_frame = Some(Instant::now());
-                    frame = Some(Arc::new(f));
-                    m.frames_published.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(e) => tracing::warn!(id = %self.live.id, error = %e, "cannot encode a frame"),
-            }
-        }
-        let (progress, error, seq) = (self.progress.clone(), self.error, self.seq);
-        if let Some(f) = frame {
-            self.live.frame.send_replace(Some(f));
-        }
-        self.live.state.send_modify(|v| {
-            v.progress = progress;
-            v.error_estimate = error;
-            v.frames = seq;
-            v.has_image = seq > 0;
-        });
-        let spent = t0.elapsed().as_secs_f64();
-        self.overhead_s += spent;
-        self.live
-            .series
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .overhead_s += spent;
-    }
-
-    fn cancelled(&self) -> bool {
-        self.live.cancel.load(Ordering::Relaxed) || self.inner.stopping.load(Ordering::Relaxed)
-    }
+/// Gives freed memory back to the OS after a big request (see
+/// [`worker::trim_heap`]), off the async threads.
+pub fn trim_later() {
+    tokio::task::spawn_blocking(worker::trim_heap);
 }

@@ -9,12 +9,26 @@
 //!   queue until that one ends, and fails if it did not complete.
 
 use super::error::ApiError;
+use super::http::{body_error, created, PathText};
 use super::model::Status;
 use super::store::Store;
 use super::AppState;
 use crate::render::Image;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::State;
+use axum::http::{header, HeaderMap};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/references", get(list).post(upload))
+        .route("/v1/references/{id}", get(get_one))
+}
 
 /// What a job's `reference` names.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -85,7 +99,7 @@ pub async fn check(
                 .map_err(|e| ApiError::Internal(anyhow::anyhow!("stored reference {id}: {e}")))?;
             [img.width, img.height]
         }
-        ReferenceSpec::Job(id) => match super::routes::view(state, *id).await {
+        ReferenceSpec::Job(id) => match state.view(*id).await {
             Ok(v) => {
                 if matches!(v.status, Status::Failed | Status::Canceled) {
                     return Err(bad(
@@ -159,4 +173,75 @@ pub fn bundled_list() -> serde_json::Value {
         })
         .collect();
     serde_json::json!({ "bundled": list })
+}
+
+async fn list() -> Json<serde_json::Value> {
+    Json(bundled_list())
+}
+
+async fn upload(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let body = body.map_err(|e| body_error(state.config.limits.max_body_bytes, e))?;
+    if let Some(ct) = headers.get(header::CONTENT_TYPE) {
+        let ct = ct.to_str().unwrap_or("");
+        let mime = ct.split(';').next().unwrap_or("").trim();
+        if !["image/x-exr", "image/aces", "application/octet-stream"].contains(&mime) {
+            return Err(ApiError::UnsupportedMediaType {
+                message: format!(
+                    "a reference must be an OpenEXR file (image/x-exr or application/octet-stream), not {ct:?}"
+                ),
+            });
+        }
+    }
+    let id = Uuid::new_v4();
+    let path = upload_path(&state.store, id);
+    let (w, h) = tokio::task::spawn_blocking(move || -> Result<(u32, u32), ApiError> {
+        let img = crate::image::decode_exr(&body).map_err(|e| {
+            ApiError::unprocessable(
+                "invalid_reference",
+                "",
+                format!("the body is not a readable linear RGB OpenEXR image: {e}"),
+            )
+        })?;
+        if img.data.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(ApiError::unprocessable(
+                "invalid_reference",
+                "",
+                "the image has NaN or infinite pixels",
+            ));
+        }
+        super::worker::write_durable(&path, &body)?;
+        Ok((img.width, img.height))
+    })
+    .await??;
+    tracing::info!(%id, width = w, height = h, "reference uploaded");
+    let loc = format!("/v1/references/{id}");
+    Ok(created(
+        &loc,
+        Json(serde_json::json!({
+            "id": id,
+            "resolution": [w, h],
+            "use_as": {"upload": id},
+            "links": {"self": loc},
+        })),
+    ))
+}
+
+async fn get_one(
+    State(state): State<AppState>,
+    PathText(id): PathText,
+) -> Result<Response, ApiError> {
+    let not_found = || ApiError::NotFound {
+        code: "reference_not_found",
+        message: format!("no uploaded reference with id {id:?}"),
+    };
+    let uuid: Uuid = id.parse().map_err(|_| not_found())?;
+    match tokio::fs::read(upload_path(&state.store, uuid)).await {
+        Ok(b) => Ok(([(header::CONTENT_TYPE, "image/x-exr")], b).into_response()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(not_found()),
+        Err(e) => Err(e.into()),
+    }
 }

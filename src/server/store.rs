@@ -41,6 +41,10 @@ CREATE TABLE IF NOT EXISTS jobs (
     depends_on     TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (status, priority DESC, seq);
+CREATE TABLE IF NOT EXISTS health (
+    id INTEGER PRIMARY KEY,
+    at INTEGER NOT NULL
+);
 CREATE TABLE IF NOT EXISTS comparisons (
     id         TEXT PRIMARY KEY,
     created_at INTEGER NOT NULL,
@@ -61,8 +65,9 @@ pub struct Store {
 pub struct NewJob {
     pub id: Uuid,
     pub priority: i32,
-    /// The request's `scene`: a bundled name or the inline object.
-    pub scene: serde_json::Value,
+    /// The request's `scene` as JSON text: a bundled name or the inline
+    /// object.
+    pub scene: String,
     pub scene_name: Option<String>,
     pub settings: Settings,
     pub resolution: [u32; 2],
@@ -73,7 +78,8 @@ pub struct NewJob {
 /// A claimed job: what a worker needs to run it.
 pub struct Claimed {
     pub id: Uuid,
-    pub scene: serde_json::Value,
+    /// The request's `scene`, as JSON text.
+    pub scene: String,
     pub settings: Settings,
     pub reference: Option<ReferenceSpec>,
 }
@@ -136,6 +142,16 @@ impl Store {
         })
     }
 
+    /// One small real write (a row of its own), so a full or read-only
+    /// database shows as an error: for `/healthz`.
+    pub async fn probe_write(&self) -> anyhow::Result<()> {
+        sqlx::query("INSERT OR REPLACE INTO health (id, at) VALUES (1, ?)")
+            .bind(super::model::now_ms())
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
     pub async fn close(&self) {
         self.pool.close().await;
     }
@@ -168,7 +184,7 @@ impl Store {
         )
         .bind(job.id.to_string())
         .bind(job.priority)
-        .bind(serde_json::to_string(&job.scene)?)
+        .bind(&job.scene)
         .bind(&job.scene_name)
         .bind(serde_json::to_string(&job.settings)?)
         .bind(job.resolution[0] as i64)
@@ -213,7 +229,7 @@ impl Store {
         let reference: Option<String> = row.try_get("reference")?;
         Ok(Some(Claimed {
             id: id.parse().context("stored job id")?,
-            scene: serde_json::from_str(&scene).context("stored scene")?,
+            scene,
             settings: serde_json::from_str(&settings).context("stored settings")?,
             reference: reference
                 .map(|r| serde_json::from_str(&r))

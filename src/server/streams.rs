@@ -4,15 +4,16 @@
 //! them, and every stream ends when the job ends or the server stops.
 
 use super::error::ApiError;
-use super::jobs::exr_of;
-use super::routes::{job_id, latest_image, view, Format};
+use super::http::{ApiQuery, Format, JobId};
+use super::worker::exr_of;
 use super::AppState;
 use axum::body::{Body, Bytes};
-use axum::extract::rejection::QueryRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::{header, HeaderValue};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
 use futures::StreamExt;
 use serde::Deserialize;
 use std::convert::Infallible;
@@ -22,6 +23,12 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 
 pub const BOUNDARY: &str = "radiant-frame";
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/jobs/{id}/frames", get(frames))
+        .route("/v1/jobs/{id}/events", get(events))
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -51,16 +58,11 @@ fn part(format: Format, seq: Option<u64>, spp: Option<u32>, bytes: &Bytes) -> [B
     ]
 }
 
-pub async fn frames(
+async fn frames(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-    q: Result<Query<FramesQuery>, QueryRejection>,
+    JobId(id): JobId,
+    ApiQuery(q): ApiQuery<FramesQuery>,
 ) -> Result<Response, ApiError> {
-    let id = job_id(&id)?;
-    let Query(q) = q.map_err(|e| ApiError::BadRequest {
-        code: "invalid_query",
-        message: e.body_text(),
-    })?;
     let format = match q.format.as_deref() {
         None | Some("png") => Format::Png,
         Some("exr") => Format::Exr,
@@ -73,10 +75,10 @@ pub async fn frames(
     };
     let (tx, rx) = mpsc::channel::<Bytes>(4);
     let start = Bytes::from(format!("--{BOUNDARY}\r\n"));
-    match state.live(id) {
+    match state.unfinished(id) {
         None => {
             // Finished: the final image, once.
-            let (bytes, _) = latest_image(&state, id, format).await?;
+            let (bytes, _) = state.latest_image(id, format).await?;
             state.metrics.frames_served.fetch_add(1, Ordering::Relaxed);
             let _ = tx.try_send(start);
             for b in part(format, None, None, &bytes) {
@@ -85,16 +87,24 @@ pub async fn frames(
         }
         Some(live) => {
             let mut frames = live.frame.subscribe();
+            let mut st = live.state.subscribe();
             drop(live);
             frames.mark_changed();
             let mut stop = state.shutdown.subscribe();
             let state = state.clone();
             tokio::spawn(async move {
                 state.metrics.stream_clients.fetch_add(1, Ordering::Relaxed);
+                let mut ended = false;
                 if tx.send(start).await.is_ok() {
-                    loop {
+                    while !ended {
                         tokio::select! {
                             r = frames.changed() => if r.is_err() { break },
+                            // The job ended: its final frame (published
+                            // before the end), then the stream ends.
+                            _ = st.wait_for(|v| v.status.is_terminal()) => {
+                                ended = true;
+                                if !frames.has_changed().unwrap_or(false) { break }
+                            }
                             _ = stopped(&mut stop) => break,
                             _ = tx.closed() => break,
                         }
@@ -144,15 +154,11 @@ fn event(name: &str, data: &impl serde::Serialize) -> Option<Event> {
     Event::default().event(name).json_data(data).ok()
 }
 
-pub async fn events(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
-    let id = job_id(&id)?;
+async fn events(State(state): State<AppState>, JobId(id): JobId) -> Result<Response, ApiError> {
     let (tx, rx) = mpsc::channel::<Event>(16);
-    match state.live(id) {
+    match state.unfinished(id) {
         None => {
-            let v = view(&state, id).await?;
+            let v = state.view(id).await?;
             if let Some(e) = event("status", &v) {
                 let _ = tx.try_send(e);
             }
@@ -173,7 +179,7 @@ pub async fn events(
                 if let Some(e) = event("status", &first) {
                     let _ = tx.send(e).await;
                 }
-                let frame_event = |f: &super::jobs::Frame| {
+                let frame_event = |f: &super::worker::Frame| {
                     event(
                         "frame",
                         &serde_json::json!({
@@ -227,7 +233,7 @@ pub async fn events(
                 if !ended && !*stop.borrow() && !tx.is_closed() {
                     // The job left memory without us seeing its end (it was
                     // canceled while queued): the store has the final word.
-                    if let Ok(v) = view(&state, id).await {
+                    if let Ok(v) = state.view(id).await {
                         if let Some(e) = event("status", &v) {
                             let _ = tx.send(e).await;
                         }

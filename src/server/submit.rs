@@ -1,19 +1,29 @@
 //! Reading a job request: JSON, then the request's shape, the settings, the
 //! scene and the server's limits, each error with the JSON pointer of the
-//! bad value. Runs on a blocking thread (an inline scene may be large).
+//! bad value. The scene is parsed and its files imported here, once: the
+//! [`Valid`] request carries the loaded scene to the queue and the worker.
+//! Runs on a blocking thread, within the parse budget (an inline scene may
+//! be large).
 
 use super::error::ApiError;
+use super::http::parse_json;
 use super::reference::ReferenceSpec;
-use super::Limits;
+use super::store::NewJob;
+use super::{AppState, Limits};
 use crate::render::Settings;
-use crate::scene::{self, SceneDesc, SceneError, SceneErrorKind};
+use crate::scene::{self, BuildLimits, Loaded, SceneError, SceneErrorKind, SceneSource};
+use axum::body::Bytes;
 use serde::Deserialize;
+use serde_json::value::RawValue;
 use serde_json::Value;
+use std::sync::Arc;
+use uuid::Uuid;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct JobRequest {
-    scene: Value,
+struct JobRequest<'a> {
+    #[serde(borrow)]
+    scene: &'a RawValue,
     #[serde(default)]
     settings: Option<Value>,
     #[serde(default)]
@@ -22,23 +32,48 @@ struct JobRequest {
     reference: Option<ReferenceSpec>,
 }
 
-/// A request that passed every check.
+/// A request that passed every check, with its scene loaded.
 pub struct Valid {
-    pub scene: Value,
-    pub scene_name: Option<String>,
+    pub source: SceneSource,
+    /// Shared by every job of the request (a comparison has several).
+    pub loaded: Arc<Loaded>,
     pub settings: Settings,
     pub priority: i32,
     pub resolution: [u32; 2],
     pub reference: Option<ReferenceSpec>,
 }
 
+impl Valid {
+    /// A job of this request's scene with these settings.
+    pub fn new_job(
+        &self,
+        settings: Settings,
+        priority: i32,
+        reference: Option<ReferenceSpec>,
+    ) -> NewJob {
+        NewJob {
+            id: Uuid::new_v4(),
+            priority,
+            scene: self.source.to_json(),
+            scene_name: self.source.bundled_name().map(str::to_string),
+            settings,
+            resolution: self.resolution,
+            created_at: super::model::now_ms(),
+            reference,
+        }
+    }
+}
+
 pub const PRIORITY_RANGE: std::ops::RangeInclusive<i32> = -1000..=1000;
 
-fn scene_error(e: SceneError) -> ApiError {
+/// A scene error as the API's, under `/scene`.
+pub fn scene_error(e: SceneError) -> ApiError {
+    let e = e.under("/scene");
     let code = match e.kind {
         SceneErrorKind::Invalid => "invalid_scene",
         SceneErrorKind::Unsupported => "unsupported_scene",
         SceneErrorKind::TooLarge => "limit_exceeded",
+        SceneErrorKind::Unknown => "unknown_scene",
     };
     ApiError::Unprocessable {
         code,
@@ -47,70 +82,57 @@ fn scene_error(e: SceneError) -> ApiError {
     }
 }
 
-/// Parses the scene of a request or a stored job: a bundled name or an
-/// inline object. Errors carry pointers under `/scene`.
-pub fn parse_scene(scene: &Value) -> Result<SceneDesc, ApiError> {
-    match scene {
-        Value::String(name) => {
-            let Some(text) = scene::bundled(name) else {
-                let names: Vec<&str> = scene::BUNDLED.iter().map(|(n, _)| *n).collect();
-                return Err(ApiError::unprocessable(
-                    "unknown_scene",
-                    "/scene",
-                    format!(
-                        "no bundled scene named {name:?} (bundled: {}); see GET /v1/scenes",
-                        names.join(", ")
-                    ),
-                ));
-            };
-            scene::parse_str(text).map_err(|e| scene_error(e.under("/scene")))
-        }
-        Value::Object(_) => scene::parse_value(scene).map_err(|e| scene_error(e.under("/scene"))),
-        _ => Err(ApiError::unprocessable(
-            "invalid_scene",
-            "/scene",
-            "expected a scene object or the name of a bundled scene",
-        )),
-    }
-}
-
-/// Reads a JSON body.
-pub fn parse_json(body: &[u8]) -> Result<Value, ApiError> {
-    serde_json::from_slice(body).map_err(|e| ApiError::BadRequest {
-        code: "malformed_json",
-        message: format!("the body is not valid JSON: {e}"),
+/// Runs `f` on the body on a blocking thread, once the parse budget has
+/// room for it; afterwards the memory the parse freed goes back to the OS.
+pub async fn parse_blocking<R: Send + 'static>(
+    state: &AppState,
+    body: Bytes,
+    f: impl FnOnce(&[u8], &Limits, &BuildLimits) -> Result<R, ApiError> + Send + 'static,
+) -> Result<R, ApiError> {
+    let permit = state.parse_permit(body.len()).await?;
+    let limits = state.config.limits.clone();
+    let build = state.config.build_limits();
+    let big = body.len() > 1 << 20;
+    let r = tokio::task::spawn_blocking(move || {
+        let r = f(&body, &limits, &build);
+        drop(body);
+        r
     })
-}
-
-pub fn validate(
-    body: &[u8],
-    limits: &Limits,
-    build: &scene::BuildLimits,
-) -> Result<Valid, ApiError> {
-    validate_value(parse_json(body)?, limits, build)
-}
-
-/// Checks a job request already read as JSON.
-pub fn validate_value(
-    value: Value,
-    limits: &Limits,
-    build: &scene::BuildLimits,
-) -> Result<Valid, ApiError> {
-    if !value.is_object() {
-        return Err(ApiError::unprocessable(
-            "invalid_request",
-            "",
-            "expected a JSON object with \"scene\" and optionally \"settings\", \"priority\" and \"reference\"",
-        ));
+    .await?;
+    drop(permit);
+    if big {
+        super::jobs::trim_later();
     }
-    let req: JobRequest = serde_path_to_error::deserialize(&value).map_err(|e| {
-        ApiError::unprocessable(
-            "invalid_request",
-            scene::pointer_of(e.path()),
-            e.inner().to_string(),
+    r
+}
+
+/// Reads and checks a job request.
+pub async fn check_request(state: &AppState, body: Bytes) -> Result<Valid, ApiError> {
+    parse_blocking(state, body, |body, limits, build| {
+        let req: JobRequest = parse_json(body)?;
+        check(
+            req.scene,
+            req.settings.as_ref(),
+            req.priority,
+            req.reference,
+            limits,
+            build,
         )
-    })?;
-    let settings: Settings = match &req.settings {
+    })
+    .await
+}
+
+/// Checks the parts of a job request (also a comparison's): the settings,
+/// the priority, the scene (parsed and its files imported) and the limits.
+pub fn check(
+    scene: &RawValue,
+    settings: Option<&Value>,
+    priority: Option<i32>,
+    reference: Option<ReferenceSpec>,
+    limits: &Limits,
+    build: &BuildLimits,
+) -> Result<Valid, ApiError> {
+    let settings: Settings = match settings {
         None | Some(Value::Null) => Settings::default(),
         Some(v) => serde_path_to_error::deserialize(v).map_err(|e| {
             ApiError::unprocessable(
@@ -127,7 +149,7 @@ pub fn validate_value(
             e.message,
         )
     })?;
-    let priority = req.priority.unwrap_or(0);
+    let priority = priority.unwrap_or(0);
     if !PRIORITY_RANGE.contains(&priority) {
         return Err(ApiError::unprocessable(
             "invalid_request",
@@ -139,30 +161,28 @@ pub fn validate_value(
             ),
         ));
     }
-    let desc = parse_scene(&req.scene)?;
+    let source = SceneSource::from_json(scene.get()).map_err(scene_error)?;
+    // Parsed and imported once: a missing or refused file, an unsupported
+    // extension or too many triangles is the client's 4xx now, not a
+    // failed job later.
+    let loaded = source.load(build).map_err(scene_error)?;
     let (resolution, res_path) = match settings.resolution {
         Some(r) => (r, "/settings/resolution"),
-        None => (desc.resolution(), "/scene/camera/resolution"),
+        None => (loaded.desc.resolution(), "/scene/camera/resolution"),
     };
-    check_limits(&settings, &desc, resolution, res_path, limits)?;
-    // Files the scene names are read now, so a missing or refused file, an
-    // unsupported extension or too many triangles is the client's 4xx, not
-    // a failed job later.
-    scene::check_files(&desc, &build.for_scene(&req.scene))
-        .map_err(|e| scene_error(e.under("/scene")))?;
+    check_limits(&settings, resolution, res_path, limits)?;
     Ok(Valid {
-        scene_name: req.scene.as_str().map(str::to_string),
-        scene: req.scene,
+        source,
+        loaded: Arc::new(loaded),
         settings,
         priority,
         resolution,
-        reference: req.reference,
+        reference,
     })
 }
 
 fn check_limits(
     settings: &Settings,
-    desc: &SceneDesc,
     [w, h]: [u32; 2],
     res_path: &str,
     limits: &Limits,
@@ -208,18 +228,6 @@ fn check_limits(
                 ),
             );
         }
-    }
-    // The count the scene builder checks, done here so the client hears of
-    // it at once rather than as a failed job.
-    let triangles = crate::scene::triangle_count(desc);
-    if triangles > limits.max_triangles {
-        return over(
-            "/scene/shapes",
-            format!(
-                "the scene has {triangles} triangles, over this server's limit of {}",
-                limits.max_triangles
-            ),
-        );
     }
     Ok(())
 }

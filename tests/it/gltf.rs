@@ -408,9 +408,9 @@ fn triangles_of_gltf_files_count_against_the_limit() {
     limits.max_triangles = 15;
     let e = scene::build(&desc, &limits).err().unwrap();
     assert_eq!(e.kind, SceneErrorKind::TooLarge);
-    assert!(scene::check_files(&desc, &limits).is_err());
+    assert!(scene::import_files(&desc, &limits).is_err());
     limits.max_triangles = 16;
-    assert!(scene::check_files(&desc, &limits).is_ok());
+    assert!(scene::import_files(&desc, &limits).is_ok());
     assert_eq!(scene::build(&desc, &limits).unwrap().triangle_count(), 16);
 }
 

@@ -10,8 +10,8 @@
 use crate::common::stats;
 
 use clap::Parser;
+use radiant::cli::compare::{self, CompareArgs};
 use radiant::render::{self, PassOptions, SamplerKind, Settings, Snapshot, Strategy};
-use radiant::report::comparison::{self, CompareArgs};
 use radiant::report::{EfficiencyBasis, SeriesObserver};
 use serde_json::{json, Value};
 
@@ -228,7 +228,7 @@ fn compare_runs_end_to_end_and_writes_its_files() {
         ]
     };
     let args = Cmd::parse_from(argv("a")).args;
-    let r = comparison::run(&args).unwrap();
+    let r = compare::run(&args).unwrap();
     assert_eq!(r.rows.len(), 25);
     assert!(r.skipped.is_empty());
     assert!(r.reference.contains("cached as"), "{}", r.reference);
@@ -255,7 +255,7 @@ fn compare_runs_end_to_end_and_writes_its_files() {
     assert_eq!(json["series"].as_array().unwrap().len(), 25);
 
     // The second run finds the reference in the cache.
-    let r2 = comparison::run(&Cmd::parse_from(argv("b")).args).unwrap();
+    let r2 = compare::run(&Cmd::parse_from(argv("b")).args).unwrap();
     assert!(r2.reference.contains("from the cache"), "{}", r2.reference);
 }
 
@@ -282,7 +282,7 @@ fn compare_skips_strategies_that_cannot_reach_point_lights() {
         "--quiet",
     ])
     .args;
-    let r = comparison::run(&args).unwrap();
+    let r = compare::run(&args).unwrap();
     assert_eq!(r.skipped.len(), 3, "{:?}", r.skipped);
     assert_eq!(r.rows.len(), 4);
     assert!(r

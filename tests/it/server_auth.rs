@@ -374,14 +374,31 @@ async fn share_tokens_open_one_job_for_reading_until_they_expire() {
     let (s, _, _) = call(
         &router,
         bearer("POST", &format!("/v1/jobs/{a}/share"))
+            .header("content-type", "application/json")
             .body(Body::from("{\"ttl_s\": "))
             .unwrap(),
     )
     .await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
+    // A body needs its Content-Type (a page could send one without a
+    // preflight otherwise); an empty body needs none.
     let (s, _, e) = call(
         &router,
         bearer("POST", &format!("/v1/jobs/{a}/share"))
+            .body(Body::from(json!({"ttl_s": 60}).to_string()))
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(
+        s,
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        "{}",
+        String::from_utf8_lossy(&e)
+    );
+    let (s, _, e) = call(
+        &router,
+        bearer("POST", &format!("/v1/jobs/{a}/share"))
+            .header("content-type", "application/json")
             .body(Body::from(json!({"ttl_s": 60}).to_string()))
             .unwrap(),
     )

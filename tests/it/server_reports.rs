@@ -95,7 +95,7 @@ async fn a_job_with_a_bundled_reference_reports_its_true_error() {
     let (s, exr) = get(&router, &format!("/v1/jobs/{id}/image.exr")).await;
     assert_eq!(s, StatusCode::OK);
     let img = radiant::image::decode_exr(&exr).unwrap();
-    let te = radiant::report::compare(&img, &cbox_reference()).unwrap();
+    let te = radiant::report::true_error(&img, &cbox_reference()).unwrap();
     let rmse = f(&last["true_error"]["rmse"]);
     assert!(
         (rmse - te.rmse).abs() <= 1e-9 * te.rmse,
@@ -161,7 +161,8 @@ async fn uploaded_references_and_their_errors() {
     let (_, report) = get_json(&router, &format!("/v1/jobs/{id}/report")).await;
     let last = report["points"].as_array().unwrap().last().unwrap().clone();
     let (_, exr) = get(&router, &format!("/v1/jobs/{id}/image.exr")).await;
-    let te = radiant::report::compare(&radiant::image::decode_exr(&exr).unwrap(), &grey).unwrap();
+    let te =
+        radiant::report::true_error(&radiant::image::decode_exr(&exr).unwrap(), &grey).unwrap();
     assert!((f(&last["true_error"]["rmse"]) - te.rmse).abs() <= 1e-9 * te.rmse);
 
     // References that do not fit or do not exist: 422 at /reference.

@@ -1,0 +1,142 @@
+//! `radiant render`: one image from the command line.
+
+use super::{load_scene, sampler_parser, strategy_parser, validated, PathArgs};
+use crate::render::{self, Film, Observer, PassOptions, Progress, SamplerKind, Settings, Strategy};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+/// Options of `radiant render`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RenderArgs {
+    /// The scene: a JSON file (version 1), or the name of a bundled scene
+    /// (cornell-box, cornell-sphere, furnace, materials, showcase, spheres,
+    /// small-light, …; GET /v1/scenes lists them).
+    pub scene: String,
+    /// Output image, by extension: .png (sRGB, 8-bit) or .exr (linear
+    /// float32 RGB).
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+    /// Samples per pixel [default: 64, or the settings file's].
+    #[arg(long, value_name = "N")]
+    pub spp: Option<u32>,
+    /// Stop after this many seconds with what is rendered (with --spp, the
+    /// first of the two) [default: none].
+    #[arg(long, value_name = "SECONDS")]
+    pub time_limit_s: Option<f64>,
+    /// How light is estimated at each bounce [default: mis, or the
+    /// settings file's].
+    #[arg(long, value_parser = strategy_parser())]
+    pub strategy: Option<Strategy>,
+    /// Where samples are placed [default: sobol, or the settings file's].
+    #[arg(long, value_parser = sampler_parser())]
+    pub sampler: Option<SamplerKind>,
+    #[command(flatten)]
+    pub paths: PathArgs,
+    /// PNG exposure in stops (the image is multiplied by 2^exposure).
+    #[arg(long, default_value_t = 0.0, value_name = "STOPS")]
+    pub exposure: f32,
+    /// Print one JSON line of statistics at the end instead of a summary.
+    #[arg(long)]
+    pub stats: bool,
+}
+
+impl RenderArgs {
+    /// The settings file (if any) with the flags applied over it, checked.
+    pub fn settings(&self) -> anyhow::Result<Settings> {
+        let mut s = self.paths.settings()?;
+        if let Some(v) = self.spp {
+            s.spp = Some(v);
+        }
+        if let Some(v) = self.time_limit_s {
+            s.time_limit_s = Some(v);
+        }
+        if let Some(v) = self.strategy {
+            s.strategy = v;
+        }
+        if let Some(v) = self.sampler {
+            s.sampler = v;
+        }
+        validated(s)
+    }
+}
+
+struct Bar {
+    bar: Option<ProgressBar>,
+}
+
+impl Observer for Bar {
+    fn on_pass(&mut self, p: &Progress, _film: &Film) {
+        if let Some(bar) = &self.bar {
+            bar.set_position(p.spp as u64);
+            bar.set_message(format!("{:.2} M samples/s", p.samples_per_s / 1e6));
+        }
+    }
+}
+
+/// `radiant render`.
+pub fn command(args: RenderArgs) -> anyhow::Result<()> {
+    let settings = args.settings()?;
+    let (source, scene) = load_scene(&args.scene)?;
+    for w in render::warnings(&scene, &settings) {
+        eprintln!("warning: {w}");
+    }
+    let pool = args.paths.pool()?;
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let pb = ProgressBar::new(settings.target_spp().unwrap_or(0) as u64);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} spp  {elapsed_precise} (eta {eta})  {msg}",
+            )
+            .expect("a valid template"),
+        );
+        pb
+    });
+    let mut observer = Bar { bar };
+    let out =
+        pool.install(|| render::render(&scene, &settings, &PassOptions::default(), &mut observer));
+    if let Some(b) = &observer.bar {
+        b.finish_and_clear();
+    }
+    let snapshot = out.film.snapshot();
+    crate::image::write(&snapshot.mean, &args.output, args.exposure)?;
+    let p = &out.progress;
+    if p.nan_samples > 0 {
+        eprintln!(
+            "warning: {} samples had NaN or infinite radiance and were dropped",
+            p.nan_samples
+        );
+    }
+    if args.stats {
+        let err = snapshot.error();
+        let stats = serde_json::json!({
+            "spp": p.spp,
+            "seconds": p.seconds,
+            "samples_per_s": p.samples_per_s,
+            "paths": p.paths,
+            "rays": p.rays,
+            "shadow_rays": p.shadow_rays,
+            "nan_samples": p.nan_samples,
+            "passes": p.passes,
+            "estimated_rmse": err.rmse,
+            "estimated_rel_mse": err.rel_mse,
+            "threads": pool.current_num_threads(),
+            "strategy": settings.strategy.name(),
+            "sampler": settings.sampler.name(),
+        });
+        println!("{stats}");
+    } else {
+        println!(
+            "wrote {} ({}×{}, {} spp in {:.1} s, {}; {} + {})",
+            args.output.display(),
+            snapshot.mean.width,
+            snapshot.mean.height,
+            p.spp,
+            p.seconds,
+            source.label(),
+            settings.strategy.name(),
+            settings.sampler.name()
+        );
+    }
+    Ok(())
+}
