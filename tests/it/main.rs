@@ -15,6 +15,7 @@ mod report;
 mod serve_cli;
 mod server_api;
 mod server_auth;
+mod server_door;
 mod server_gltf;
 mod server_reports;
 mod server_restart;
