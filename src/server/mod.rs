@@ -189,8 +189,23 @@ async fn signal() {
     }
 }
 
+/// Keeps glibc's malloc to two arenas. Each thread that allocates may
+/// otherwise get an arena of its own, and freed memory stays in them: after
+/// three big inline meshes, 200 MB stayed resident with the default and
+/// 43 MB with two arenas (together with [`worker::trim_heap`] after each
+/// job). Call before any thread starts.
+fn limit_malloc_arenas() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets an allocator parameter; no thread has
+    // started yet.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 2);
+    }
+}
+
 /// Runs the server until SIGINT/SIGTERM.
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
+    limit_malloc_arenas();
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

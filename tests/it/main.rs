@@ -16,6 +16,7 @@ mod serve_cli;
 mod server_api;
 mod server_auth;
 mod server_door;
+mod server_faults;
 mod server_gltf;
 mod server_reports;
 mod server_restart;
