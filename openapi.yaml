@@ -73,6 +73,14 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Job'}
+          links:
+            GetJob: {operationId: getJob, parameters: {id: '$response.body#/id'}}
+            CancelJob: {operationId: cancelJob, parameters: {id: '$response.body#/id'}}
+            GetImagePng: {operationId: getImagePng, parameters: {id: '$response.body#/id'}}
+            GetImageExr: {operationId: getImageExr, parameters: {id: '$response.body#/id'}}
+            GetJobReport: {operationId: getJobReport, parameters: {id: '$response.body#/id'}}
+            GetJobReportSvg: {operationId: getJobReportSvg, parameters: {id: '$response.body#/id'}}
+            ShareJob: {operationId: shareJob, parameters: {id: '$response.body#/id'}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -80,6 +88,8 @@ paths:
         '429': {$ref: '#/components/responses/QueueFull'}
         '503': {$ref: '#/components/responses/Unavailable'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '408': {$ref: '#/components/responses/Timeout'}
     get:
       tags: [jobs]
       operationId: listJobs
@@ -88,7 +98,11 @@ paths:
         - name: status
           in: query
           required: false
-          schema: {$ref: '#/components/schemas/Status'}
+          description: Only jobs in this state; empty or absent, every job.
+          schema:
+            anyOf:
+              - $ref: '#/components/schemas/Status'
+              - {type: string, enum: ['']}
         - name: limit
           in: query
           required: false
@@ -96,7 +110,7 @@ paths:
         - name: offset
           in: query
           required: false
-          schema: {type: integer, minimum: 0, default: 0}
+          schema: {type: integer, minimum: 0, maximum: 9223372036854775807, default: 0}
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
@@ -106,6 +120,7 @@ paths:
               schema: {$ref: '#/components/schemas/JobList'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /v1/jobs/{id}:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -123,14 +138,21 @@ paths:
               schema: {$ref: '#/components/schemas/Job'}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
     delete:
       tags: [jobs]
       operationId: cancelJob
-      summary: Cancel a queued or running job
+      summary: Cancel a queued or running job (200 once canceled, 409 if it had completed or failed)
       description: |
+        One rule: 200 with the job when it is canceled afterwards — it was
+        queued or running, or was already canceled (asking again changes
+        nothing); 409 `not_cancelable` when it had ended otherwise
+        (completed or failed, also when it finished before the cancel
+        reached it); 202 while a running render has not stopped within 30 s.
         A running job stops at its next tile; the answer comes once it has
-        stopped, and its last frame stays readable. Canceling a canceled job
-        is a no-op; a completed or failed job cannot be canceled (409).
+        stopped, and its last frame stays readable. A canceled job has no
+        `eta_s`.
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
@@ -142,6 +164,13 @@ paths:
         '404': {$ref: '#/components/responses/NotFound'}
         '409': {$ref: '#/components/responses/Conflict'}
         '500': {$ref: '#/components/responses/Internal'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '202':
+          description: The cancel is under way; the running render has not stopped yet (the job as it is now).
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Job'}
   /v1/jobs/{id}/image.png:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -162,6 +191,8 @@ paths:
               schema: {type: string, contentMediaType: image/png}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/jobs/{id}/image.exr:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -179,6 +210,8 @@ paths:
               schema: {type: string, contentMediaType: image/x-exr}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/jobs/{id}/frames:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -208,6 +241,7 @@ paths:
         '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /v1/jobs/{id}/events:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -224,12 +258,19 @@ paths:
       responses:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '200':
-          description: The event stream.
+          description: 'The event stream (sent with `X-Accel-Buffering: no`).'
           content:
             text/event-stream:
-              schema: {type: string}
+              schema:
+                type: string
+                description: |
+                  Server-Sent Events, `event: NAME` then `data: JSON` per
+                  event: `status` carries a Job, `progress` a
+                  ProgressEvent, `frame` a FrameEvent (schemas below).
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/jobs/{id}/report:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -257,6 +298,8 @@ paths:
               schema: {$ref: '#/components/schemas/JobReport'}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/jobs/{id}/report.svg:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -277,6 +320,8 @@ paths:
               schema: {type: string}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/references:
     get:
       tags: [reports]
@@ -289,6 +334,7 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/ReferenceList'}
+        '403': {$ref: '#/components/responses/Forbidden'}
     post:
       tags: [reports]
       operationId: uploadReference
@@ -314,11 +360,16 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/UploadedReference'}
+          links:
+            GetReference: {operationId: getReference, parameters: {id: '$response.body#/id'}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422': {$ref: '#/components/responses/Unprocessable'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '408': {$ref: '#/components/responses/Timeout'}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /v1/references/{id}:
     parameters:
       - name: id
@@ -339,6 +390,8 @@ paths:
               schema: {type: string, format: binary}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/comparisons:
     post:
       tags: [reports]
@@ -377,6 +430,9 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Comparison'}
+          links:
+            GetComparison: {operationId: getComparison, parameters: {id: '$response.body#/id'}}
+            GetComparisonSvg: {operationId: getComparisonSvg, parameters: {id: '$response.body#/id'}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
@@ -384,6 +440,8 @@ paths:
         '429': {$ref: '#/components/responses/QueueFull'}
         '503': {$ref: '#/components/responses/Unavailable'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '408': {$ref: '#/components/responses/Timeout'}
   /v1/comparisons/{id}:
     parameters:
       - $ref: '#/components/parameters/ComparisonId'
@@ -400,6 +458,8 @@ paths:
               schema: {$ref: '#/components/schemas/Comparison'}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/comparisons/{id}/report.svg:
     parameters:
       - $ref: '#/components/parameters/ComparisonId'
@@ -416,6 +476,8 @@ paths:
               schema: {type: string}
         '404': {$ref: '#/components/responses/NotFound'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '400': {$ref: '#/components/responses/BadRequest'}
   /v1/assets:
     get:
       tags: [assets]
@@ -429,6 +491,7 @@ paths:
               schema: {$ref: '#/components/schemas/AssetList'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /v1/assets/{path}:
     parameters:
       - name: path
@@ -457,7 +520,7 @@ paths:
         required: true
         content:
           application/octet-stream:
-            schema: {type: string, contentMediaType: application/octet-stream}
+            schema: {type: string, contentMediaType: application/octet-stream, minLength: 1, description: 'The file; an empty body is refused (400 invalid_body).'}
       responses:
         '201':
           description: Stored, new.
@@ -483,6 +546,9 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '408': {$ref: '#/components/responses/Timeout'}
+        '503': {$ref: '#/components/responses/Unavailable'}
   /v1/scenes:
     get:
       tags: [service]
@@ -495,11 +561,12 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/SceneList'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /healthz:
     get:
       tags: [service]
       operationId: health
-      summary: Liveness
+      summary: Liveness, and whether the store takes writes
       security: []
       responses:
         '200':
@@ -508,7 +575,12 @@ paths:
             application/json:
               schema: {$ref: '#/components/schemas/Health'}
         '503':
-          description: Shutting down.
+          description: |
+            Shutting down (`stopping`), or the data folder or the job
+            database cannot be written (`store_unwritable`: read-only, full;
+            `error` says which). Checked by writing, syncing and removing a
+            small file in the data folder and its jobs folder, and one row
+            in the database.
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Health'}
@@ -531,6 +603,7 @@ paths:
             text/plain:
               schema: {type: string}
         '500': {$ref: '#/components/responses/Internal'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /openapi.yaml:
     get:
       tags: [service]
@@ -563,8 +636,14 @@ paths:
           description: 'The event stream (sent with `X-Accel-Buffering: no`).'
           content:
             text/event-stream:
-              schema: {type: string}
+              schema:
+                type: string
+                description: |
+                  Server-Sent Events, `event: NAME` then `data: JSON` per
+                  event: `snapshot` carries a Snapshot, `status` a Job,
+                  `progress` a ProgressEvent, `lagged` `{"missed": N}`.
         '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
   /v1/events/share:
     post:
       tags: [embedding]
@@ -586,6 +665,8 @@ paths:
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
         '422': {$ref: '#/components/responses/Unprocessable'}
+        '408': {$ref: '#/components/responses/Timeout'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
   /v1/jobs/{id}/share:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -615,6 +696,8 @@ paths:
         '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/NotFound'}
         '422': {$ref: '#/components/responses/Unprocessable'}
+        '408': {$ref: '#/components/responses/Timeout'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
   /:
     get:
       tags: [embedding]
@@ -677,7 +760,7 @@ components:
       schema: {type: string, format: uuid}
   responses:
     BadRequest:
-      description: 'Unreadable request: malformed JSON (`malformed_json`), a bad query (`invalid_query`).'
+      description: 'Unreadable request: malformed JSON (`malformed_json`), a bad query (`invalid_query`), a path that cannot be decoded (`invalid_path`, e.g. a bad %-escape), an empty or cut-off body (`invalid_body`).'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -691,10 +774,16 @@ components:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
     Forbidden:
-      description: 'A read-only share token used for a write (`forbidden`).'
+      description: |
+        A read-only share token used for a write (`forbidden`, with
+        `WWW-Authenticate`); on a loopback server without tokens, a `Host`
+        that is not a loopback name or address nor an `--allowed-host`
+        (`host_not_allowed`, against DNS rebinding); a request that changes
+        something from a web page of an origin `--cors-origin` does not
+        allow (`cross_origin`).
       headers:
         WWW-Authenticate:
-          description: '`Bearer realm="radiant", error="insufficient_scope"`.'
+          description: '`Bearer realm="radiant", error="insufficient_scope"` (with `forbidden`).'
           schema: {type: string}
       content:
         application/json:
@@ -704,8 +793,13 @@ components:
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
+    Timeout:
+      description: 'The body was not sent within the server''s `--body-timeout-s` (`request_timeout`).'
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
     Conflict:
-      description: 'The job is finished and cannot be canceled (`not_cancelable`).'
+      description: 'The job completed or failed and cannot be canceled (`not_cancelable`).'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -715,14 +809,15 @@ components:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
     UnsupportedMediaType:
-      description: 'The body is not JSON (`unsupported_media_type`).'
+      description: 'The body is not declared JSON: `Content-Type: application/json` is required (`unsupported_media_type`).'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
     Unprocessable:
       description: |
         Readable but wrong, with the JSON pointer of the bad value in `path`:
-        `invalid_request` (unknown or missing keys, bad priority),
+        `invalid_request` (unknown or missing keys, a key given twice in
+        one object, a body that is not an object, bad priority),
         `invalid_settings`, `invalid_scene` (also a `gltf` file that is
         missing, malformed, or refers outside the asset folder),
         `unknown_scene`, `unsupported_scene` (e.g. a glTF file requiring an
@@ -741,7 +836,7 @@ components:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
     Unavailable:
-      description: 'The server is shutting down (`shutting_down`).'
+      description: 'The server is shutting down (`shutting_down`), or cannot write its data folder now (`storage_unavailable`, with `Retry-After`).'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -824,9 +919,15 @@ components:
             - type: string
               description: The name of a bundled scene (GET /v1/scenes).
               examples: [cornell-box]
-        settings: {$ref: '#/components/schemas/Settings'}
-        priority: {type: integer, minimum: -1000, maximum: 1000, default: 0}
-        reference: {$ref: '#/components/schemas/Reference'}
+        settings:
+          oneOf:
+            - $ref: '#/components/schemas/Settings'
+            - {type: 'null', description: 'The defaults.'}
+        priority: {type: [integer, 'null'], minimum: -1000, maximum: 1000, default: 0}
+        reference:
+          oneOf:
+            - $ref: '#/components/schemas/Reference'
+            - {type: 'null', description: 'No reference (the error is only estimated).'}
     Reference:
       description: |
         What the job's true error is measured against (its report then has
@@ -927,9 +1028,11 @@ components:
             - type: string
               description: The name of a bundled scene.
         settings:
-          $ref: '#/components/schemas/Settings'
-          description: Shared by every combination; spp and/or time_limit_s is the budget.
-        priority: {type: integer, minimum: -1000, maximum: 1000, default: 0}
+          description: 'Shared by every combination; spp and/or time_limit_s is the budget (null: the defaults).'
+          oneOf:
+            - $ref: '#/components/schemas/Settings'
+            - type: 'null'
+        priority: {type: [integer, 'null'], minimum: -1000, maximum: 1000, default: 0}
         strategies:
           type: array
           items: {$ref: '#/components/schemas/Strategy'}
@@ -938,9 +1041,12 @@ components:
           type: array
           items: {$ref: '#/components/schemas/Sampler'}
           description: Default all five.
-        reference: {$ref: '#/components/schemas/Reference'}
+        reference:
+          oneOf:
+            - $ref: '#/components/schemas/Reference'
+            - {type: 'null', description: 'Render a reference job first.'}
         reference_spp:
-          type: integer
+          type: [integer, 'null']
           minimum: 1
           default: 4096
           description: Samples per pixel of the reference job rendered when no reference is named.
@@ -1143,13 +1249,14 @@ components:
       type: object
       required: [status]
       properties:
-        status: {type: string, enum: [ok, stopping]}
+        status: {type: string, enum: [ok, stopping, store_unwritable]}
         version: {type: string}
+        error: {type: string, description: 'Why the store cannot be written (with store_unwritable).'}
     ShareRequest:
       type: object
       additionalProperties: false
       properties:
-        ttl_s: {type: integer, minimum: 1, maximum: 604800, default: 3600, description: Seconds until the token expires.}
+        ttl_s: {type: [integer, 'null'], minimum: 1, maximum: 604800, default: 3600, description: 'Seconds until the token expires (a whole number, also written 60.0); null: the default.'}
     JobShare:
       type: object
       additionalProperties: false

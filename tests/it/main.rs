@@ -15,6 +15,7 @@ mod report;
 mod serve_cli;
 mod server_api;
 mod server_auth;
+mod server_contract;
 mod server_door;
 mod server_faults;
 mod server_gltf;
