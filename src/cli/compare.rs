@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 /// Options of `radiant compare`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct CompareArgs {
-    /// The scene: a JSON file (version 1), or the name of a bundled scene.
+    #[arg(help = super::scene_help(), value_name = "SCENE")]
     pub scene: String,
     /// Seconds of rendering per combination [default: 2 when --spp is not
     /// given].

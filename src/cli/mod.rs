@@ -89,6 +89,15 @@ impl PathArgs {
     }
 }
 
+/// The help of a SCENE argument, with every bundled scene's name.
+pub fn scene_help() -> String {
+    let names: Vec<&str> = crate::scene::BUNDLED.iter().map(|(n, _)| *n).collect();
+    format!(
+        "The scene: a JSON file (version 1), or the name of a bundled scene: {}",
+        names.join(", ")
+    )
+}
+
 /// Checks settings, naming the key that is wrong.
 pub fn validated(s: Settings) -> anyhow::Result<Settings> {
     s.validate()

@@ -9,9 +9,7 @@ use std::path::PathBuf;
 /// Options of `radiant render`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RenderArgs {
-    /// The scene: a JSON file (version 1), or the name of a bundled scene
-    /// (cornell-box, cornell-sphere, furnace, materials, showcase, spheres,
-    /// small-light, …; GET /v1/scenes lists them).
+    #[arg(help = super::scene_help(), value_name = "SCENE")]
     pub scene: String,
     /// Output image, by extension: .png (sRGB, 8-bit) or .exr (linear
     /// float32 RGB).

@@ -5,7 +5,7 @@
 //! Every point carries the error the render estimates for itself — the mean
 //! over pixels and channels of the variance of each pixel's mean
 //! ([`crate::render::Snapshot::error`]) — and, when a reference image is
-//! given, the true error against it ([`super::compare`]).
+//! given, the true error against it ([`super::true_error`]).
 //!
 //! The estimated MSE assumes each pixel's samples are independent. That
 //! holds for the `independent` sampler; for `stratified` and the

@@ -202,7 +202,7 @@ impl AppState {
 
     /// Stores a checked job, queues it and wakes a worker. `prepared` is
     /// its scene as parsed and imported at submission, handed to the worker
-    /// so it is not parsed again (kept only while [`HELD_SCENES_BYTES`]
+    /// so it is not parsed again (kept only while `HELD_SCENES_BYTES`
     /// allows).
     pub async fn enqueue(
         &self,

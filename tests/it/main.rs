@@ -4,6 +4,7 @@
 
 mod common;
 
+mod cli;
 mod convergence;
 mod cornell_reference;
 mod dashboard_browser;

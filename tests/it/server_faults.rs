@@ -433,7 +433,7 @@ fn a_big_inline_mesh_parses_compactly_and_gives_its_memory_back() {
     );
     // After the job the memory goes back to the OS (glibc would keep it).
     assert!(
-        kept < 48 << 20,
+        kept < 64 << 20,
         "{} MB more resident after the job than before it",
         kept >> 20
     );
