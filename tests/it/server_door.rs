@@ -5,7 +5,7 @@
 //! `--cors-origin` allows them; slow clients are cut off and capped.
 
 use crate::common::http::{authority, parse, send};
-use crate::common::process::{radiant, serve, Serve};
+use crate::common::process::{radiant, serve, Reap, Serve};
 use crate::common::server::temp_dir;
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -29,14 +29,36 @@ const JOB: &str = r#"{"scene":"cornell-box","settings":{"spp":1,"resolution":[4,
 fn a_second_server_on_the_same_data_dir_refuses_to_start() {
     let dir = temp_dir("door-lock");
     let first = spawn(&dir, &[]);
-    let out = radiant()
-        .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
-        .arg(&dir)
-        .stdout(Stdio::null())
-        .output()
+    let mut second = Reap(
+        radiant()
+            .args(["serve", "--addr", "127.0.0.1:0", "--data-dir"])
+            .arg(&dir)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    // It must exit by itself, at once; one that serves is a failure.
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = second.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "a second server is running on the same data dir"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!status.success(), "the second server exited 0");
+    let mut err = String::new();
+    second
+        .0
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
         .unwrap();
-    assert!(!out.status.success(), "the second server started");
-    let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("is in use by another radiant server")
             && err.contains(&format!("process {}", first.child.0.id())),

@@ -440,3 +440,28 @@ fn a_big_inline_mesh_parses_compactly_and_gives_its_memory_back() {
     drop(server);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn scenes_over_the_parse_budget_wait_their_turn_and_all_go_through() {
+    let mut c = config("fault-parse-budget");
+    c.concurrency = 0;
+    // Each body below is bigger than the whole budget: each takes all of
+    // it in turn (none can wait for more room than there is).
+    c.limits.max_parse_bytes = 1024;
+    let (state, router) = start(c).await;
+    let mut scene = serde_json::from_str::<Value>(&grid_scene(12)).unwrap();
+    scene["settings"] = json!({"spp": 1, "resolution": [4, 4]});
+    assert!(scene.to_string().len() > 4096);
+    let mut all = Vec::new();
+    for _ in 0..8 {
+        let (router, scene) = (router.clone(), scene.clone());
+        all.push(tokio::spawn(
+            async move { post_json(&router, &scene).await },
+        ));
+    }
+    for h in all {
+        let (s, v) = h.await.unwrap();
+        assert_eq!(s, StatusCode::CREATED, "{v}");
+    }
+    state.shutdown().await;
+}
