@@ -6,7 +6,7 @@
 //! its memory after the job.
 
 use crate::common::http::{authority, send};
-use crate::common::process::{radiant, serve, Serve};
+use crate::common::process::{radiant, radiant_at, serve, Serve};
 use crate::common::server::*;
 use axum::http::StatusCode;
 use radiant::server::Config;
@@ -71,11 +71,31 @@ fn is_root() -> bool {
     unsafe { libc::geteuid() == 0 }
 }
 
+/// A folder for a test that `nobody` can reach: under /tmp when the test
+/// runs as root (TMPDIR, like the checkout, may be closed to others).
+fn open_dir(tag: &str) -> PathBuf {
+    if !is_root() {
+        return temp_dir(tag);
+    }
+    let dir = Path::new("/tmp").join(format!("radiant-{tag}-{}", uuid::Uuid::new_v4()));
+    std::fs::create_dir_all(&dir).unwrap();
+    chmod(&dir, 0o755);
+    dir
+}
+
 /// `radiant serve` on `dir`; as root, as the user `nobody` (65534), so
-/// that file permissions bind it.
+/// that file permissions bind it (from a copy of the binary that `nobody`
+/// may run, wherever the checkout is).
 fn spawn_unprivileged(dir: &Path) -> Serve {
     use std::os::unix::process::CommandExt;
-    let mut cmd = radiant();
+    let mut cmd = if is_root() {
+        let bin = open_dir("fault-bin").join("radiant");
+        std::fs::copy(env!("CARGO_BIN_EXE_radiant"), &bin).unwrap();
+        chmod(&bin, 0o755);
+        radiant_at(&bin)
+    } else {
+        radiant()
+    };
     cmd.args([
         "serve",
         "--addr",
@@ -183,7 +203,7 @@ fn failed_for_storage(c: &Client, id: &str) {
 
 #[test]
 fn a_read_only_data_dir_fails_jobs_and_health_instead_of_lying() {
-    let dir = temp_dir("fault-ro");
+    let dir = open_dir("fault-ro");
     let server = spawn_unprivileged(&dir);
     let c = Client {
         addr: authority(&server.base),
@@ -228,7 +248,7 @@ struct Tmpfs(PathBuf);
 
 impl Tmpfs {
     fn mount(size: &str) -> Tmpfs {
-        let dir = temp_dir("fault-full-mnt");
+        let dir = open_dir("fault-full-mnt");
         let out = Command::new("mount")
             .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
             .arg(&dir)

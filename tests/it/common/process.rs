@@ -18,7 +18,12 @@ const ENV: [&str; 6] = [
 
 /// `radiant` with a clean environment and warnings-only logs.
 pub fn radiant() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_radiant"));
+    radiant_at(std::path::Path::new(env!("CARGO_BIN_EXE_radiant")))
+}
+
+/// The same, for a copy of the binary at `path`.
+pub fn radiant_at(path: &std::path::Path) -> Command {
+    let mut c = Command::new(path);
     for v in ENV {
         c.env_remove(v);
     }
