@@ -188,6 +188,32 @@ pub struct JobView {
     pub links: Links,
 }
 
+impl JobView {
+    /// A job as it is queued, before anything has run.
+    pub fn queued(job: &super::store::NewJob) -> JobView {
+        JobView {
+            id: job.id,
+            status: Status::Queued,
+            priority: job.priority,
+            scene: job.scene_name.clone(),
+            resolution: job.resolution,
+            settings: job.settings.clone(),
+            created_at: rfc3339(job.created_at),
+            started_at: None,
+            finished_at: None,
+            progress: ProgressView::queued(&job.settings),
+            error_estimate: None,
+            warnings: Vec::new(),
+            error: None,
+            frames: 0,
+            attempts: 0,
+            has_image: false,
+            reference: job.reference.clone(),
+            links: Links::of(job.id),
+        }
+    }
+}
+
 /// Milliseconds since the Unix epoch, now.
 pub fn now_ms() -> i64 {
     std::time::SystemTime::now()

@@ -79,12 +79,19 @@ impl AppState {
             .cloned()
     }
 
-    pub(super) fn insert_live(&self, live: Arc<Live>) {
-        hub::follow(self.hub.clone(), &live);
-        self.live
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(live.id, live);
+    /// Puts a job's live entry in memory unless it has one already, and
+    /// returns the one that is there (the one a render updates and streams
+    /// follow: there is never a second).
+    pub(super) fn insert_live(&self, live: Arc<Live>) -> Arc<Live> {
+        let mut map = self.live.lock().unwrap_or_else(|e| e.into_inner());
+        match map.entry(live.id) {
+            std::collections::hash_map::Entry::Occupied(e) => e.get().clone(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                hub::follow(self.hub.clone(), &live);
+                e.insert(live.clone());
+                live
+            }
+        }
     }
 
     pub(super) fn remove_live(&self, id: Uuid) {
@@ -108,9 +115,7 @@ impl AppState {
             .get(id)
             .await?
             .ok_or_else(|| anyhow::anyhow!("claimed job {id} is not in the store"))?;
-        let live = Live::new(view);
-        self.insert_live(live.clone());
-        Ok(live)
+        Ok(self.insert_live(Live::new(view)))
     }
 
     /// Whether requests need an access token.
@@ -211,12 +216,9 @@ impl AppState {
     ) -> Result<JobView, ApiError> {
         let id = job.id;
         let text_len = job.scene.len();
-        self.store.insert(&job).await?;
-        let view = self
-            .store
-            .get(id)
-            .await?
-            .ok_or_else(|| anyhow::anyhow!("job {id} vanished after insert"))?;
+        // The live entry first: a worker may claim the job the moment it is
+        // in the store, and must find the entry that streams follow.
+        let view = JobView::queued(&job);
         let live = Live::new(view.clone());
         if let Some(p) = prepared {
             let held = self.held_bytes.fetch_add(text_len, Ordering::Relaxed);
@@ -227,6 +229,10 @@ impl AppState {
             }
         }
         self.insert_live(live);
+        if let Err(e) = self.store.insert(&job).await {
+            self.remove_live(id);
+            return Err(e.into());
+        }
         self.wake.notify_one();
         self.metrics.jobs_submitted.fetch_add(1, Ordering::Relaxed);
         tracing::info!(%id, priority = view.priority, "job queued");

@@ -147,13 +147,22 @@ pub async fn exr_of(frame: Arc<Frame>) -> Result<Bytes, super::error::ApiError> 
 /// Runs jobs until the server stops.
 pub async fn worker(state: AppState, n: usize) {
     let mut stop = state.shutdown.subscribe();
+    let mut ran = false;
     loop {
         if *stop.borrow() {
             break;
         }
         match state.store.claim_next(now_ms()).await {
-            Ok(Some(job)) => run_job(&state, job).await,
+            Ok(Some(job)) => {
+                run_job(&state, job).await;
+                ran = true;
+            }
             Ok(None) => {
+                if std::mem::take(&mut ran) {
+                    // The queue is empty: whatever the last jobs freed
+                    // (after their own trim) goes back to the OS too.
+                    let _ = tokio::task::spawn_blocking(trim_heap).await;
+                }
                 tokio::select! {
                     _ = state.wake.notified() => {}
                     _ = stop.changed() => {}

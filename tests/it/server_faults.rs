@@ -385,7 +385,9 @@ fn grid_scene(n: usize) -> String {
     s
 }
 
-/// (VmRSS, VmHWM) of a process, in bytes.
+/// (RssAnon, VmHWM) of a process, in bytes: the heap and stacks resident
+/// now (the binary's own pages, which count in VmRSS as more code runs,
+/// left out), and the peak of everything.
 fn rss(pid: u32) -> (u64, u64) {
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
     let kb = |key: &str| {
@@ -396,7 +398,7 @@ fn rss(pid: u32) -> (u64, u64) {
             .unwrap_or(0)
             * 1024
     };
-    (kb("VmRSS:"), kb("VmHWM:"))
+    (kb("RssAnon:"), kb("VmHWM:"))
 }
 
 #[test]
@@ -433,12 +435,18 @@ fn a_big_inline_mesh_parses_compactly_and_gives_its_memory_back() {
     assert_eq!(a.status, 201, "{}", String::from_utf8_lossy(&a.body));
     let v = c.ended(a.json()["id"].as_str().unwrap());
     assert_eq!(v["status"], "completed", "{v}");
-    std::thread::sleep(Duration::from_millis(500));
-    let (after, peak) = rss(pid);
+    // What stays resident once the server is idle again.
+    let mut after = u64::MAX;
+    let mut peak = 0;
+    for _ in 0..10 {
+        std::thread::sleep(Duration::from_millis(200));
+        let (now, p) = rss(pid);
+        (after, peak) = (after.min(now), p);
+    }
     let per_tri = (peak.saturating_sub(base)) as f64 / tris as f64;
     let kept = after.saturating_sub(base);
     println!(
-        "inline mesh of {tris} triangles ({} bytes of JSON): RSS {} MB before, peak {} MB ({per_tri:.0} bytes a triangle), {} MB after",
+        "inline mesh of {tris} triangles ({} bytes of JSON): anonymous RSS {} MB before, peak RSS {} MB ({per_tri:.0} bytes a triangle), anonymous RSS {} MB after",
         body.len(),
         base >> 20,
         peak >> 20,

@@ -85,15 +85,17 @@ pub async fn delete(router: &Router, uri: &str) -> (StatusCode, Value) {
 /// Polls a job until `pred` holds (panics after a minute: a hang guard,
 /// not a timing assertion).
 pub async fn wait_job(router: &Router, id: &str, pred: impl Fn(&Value) -> bool) -> Value {
+    let mut last = Value::Null;
     for _ in 0..3000 {
         let (s, v) = get_json(router, &format!("/v1/jobs/{id}")).await;
         assert_eq!(s, StatusCode::OK, "{v}");
         if pred(&v) {
             return v;
         }
+        last = v;
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    panic!("job {id} never reached the expected state");
+    panic!("job {id} never reached the expected state; it is {last}");
 }
 
 pub fn status_is(s: &'static str) -> impl Fn(&Value) -> bool {
