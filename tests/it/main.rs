@@ -5,6 +5,7 @@
 mod common;
 
 mod agreement;
+mod cli;
 mod convergence;
 mod dashboard_browser;
 mod estimators;
@@ -16,6 +17,9 @@ mod report;
 mod serve_cli;
 mod server_api;
 mod server_auth;
+mod server_contract;
+mod server_door;
+mod server_faults;
 mod server_gltf;
 mod server_reports;
 mod server_restart;
