@@ -12,11 +12,13 @@ pub mod geometry;
 pub mod integrator;
 pub mod light;
 pub mod material;
+mod progressive;
 pub mod sampler;
 pub mod scene;
 pub mod shape;
 pub mod simd;
 pub mod texture;
+mod tile;
 pub mod warp;
 
 pub use film::{ErrorEstimate, Film, Image, Snapshot, CHUNK};
@@ -24,13 +26,7 @@ pub use integrator::Strategy;
 pub use sampler::SamplerKind;
 pub use scene::Scene;
 
-use geometry::Ray;
-use glam::Vec2;
-use integrator::{Counters, PathParams};
-use rayon::prelude::*;
-use sampler::{dims, Halton, Hammersley, Independent, Sampler, Sobol, Stratified};
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// Render settings: the same object for the CLI and for a job.
@@ -207,197 +203,56 @@ pub struct Output {
     pub cancelled: bool,
 }
 
-/// Renders `scene` with `settings` on the current rayon pool.
+/// Renders `scene` with `settings` on the current rayon pool, in
+/// progressive passes, reporting to `observer` after each.
 pub fn render(
     scene: &Scene,
     settings: &Settings,
     options: &PassOptions,
     observer: &mut dyn Observer,
 ) -> Output {
-    let params = PathParams {
-        max_depth: settings.max_depth,
-        rr_depth: settings.rr_depth,
-    };
-    let target = settings.target_spp();
-    let spp_for_sampler = target.unwrap_or(u32::MAX);
-    let seed = settings.seed;
-    macro_rules! go {
-        ($s:ty) => {
-            run::<$s>(
-                scene,
-                settings,
-                options,
-                observer,
-                params,
-                <$s>::new(seed, spp_for_sampler),
-                target,
-            )
-        };
-    }
-    match settings.sampler {
-        SamplerKind::Independent => go!(Independent),
-        SamplerKind::Stratified => go!(Stratified),
-        SamplerKind::Halton => go!(Halton),
-        SamplerKind::Hammersley => go!(Hammersley),
-        SamplerKind::Sobol => go!(Sobol),
-    }
+    progressive::run(
+        &tile::Kernel::new(scene, settings),
+        settings,
+        options,
+        observer,
+    )
 }
 
-fn run<S: Sampler>(
+/// Renders samples `first..first + count` of every pixel in one pass: a
+/// batch of a job split by sample index (every sample is a function of seed,
+/// pixel, index and dimension, so batches rendered anywhere add up to the
+/// one-machine film). The film holds the batch's un-normalized sums.
+pub fn render_samples(
     scene: &Scene,
     settings: &Settings,
-    options: &PassOptions,
-    observer: &mut dyn Observer,
-    params: PathParams,
-    sampler: S,
-    target: Option<u32>,
+    first: u32,
+    count: u32,
+    observer: &dyn Observer,
 ) -> Output {
-    let camera = match settings.resolution {
-        Some([w, h]) => scene.camera.with_resolution(w, h),
-        None => scene.camera.clone(),
-    };
-    let mut film = Film::new(camera.width, camera.height);
+    let kernel = tile::Kernel::new(scene, settings);
+    let mut film = Film::new(kernel.camera.width, kernel.camera.height);
     let start = Instant::now();
-    let mut progress = Progress {
-        spp_target: target,
-        ..Progress::default()
-    };
-    let diffuse_only = scene.materials.iter().all(material::Material::is_lambert);
-    let nan = AtomicU64::new(0);
-    let rays = AtomicU64::new(0);
-    let shadow = AtomicU64::new(0);
-    let mut pass_spp = 1u32;
-    let mut cancelled = false;
-    let width = camera.width;
-    loop {
-        let remaining = target.map(|t| t - film.spp);
-        if remaining == Some(0) {
-            break;
-        }
-        let n = remaining.map_or(pass_spp, |r| pass_spp.min(r));
-        let s0 = film.spp;
-        let pass_start = Instant::now();
-        let cancel_flag = std::sync::atomic::AtomicBool::new(false);
-        let obs: &dyn Observer = observer;
-        let counts = &mut film.chunk_spp;
-        film.pixels
-            .par_chunks_mut(CHUNK)
-            .zip(counts.par_iter_mut())
-            .enumerate()
-            .for_each(|(ci, (chunk, count))| {
-                if cancel_flag.load(Ordering::Relaxed) || obs.cancelled() {
-                    cancel_flag.store(true, Ordering::Relaxed);
-                    return;
-                }
-                let mut sampler = sampler.clone();
-                let mut c = Counters::default();
-                let mut bad = 0u64;
-                for (k, acc) in chunk.iter_mut().enumerate() {
-                    let pixel = (ci * CHUNK + k) as u32;
-                    let (px, py) = (pixel % width, pixel / width);
-                    for s in s0..s0 + n {
-                        sampler.start(pixel, s);
-                        let u = sampler.get2(dims::PIXEL);
-                        let ray: Ray = camera.ray(Vec2::new(px as f32 + u.x, py as f32 + u.y));
-                        let l = integrate::<S>(
-                            settings.strategy,
-                            diffuse_only,
-                            scene,
-                            ray,
-                            &mut sampler,
-                            params,
-                            &mut c,
-                        );
-                        if l.is_finite() {
-                            acc.add(l);
-                        } else {
-                            bad += 1;
-                        }
-                    }
-                }
-                *count += n;
-                nan.fetch_add(bad, Ordering::Relaxed);
-                rays.fetch_add(c.rays, Ordering::Relaxed);
-                shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
-            });
-        if cancel_flag.load(Ordering::Relaxed) {
-            // Chunks finished before the cancel keep their extra samples;
-            // the per-chunk counts say so.
-            cancelled = true;
-            break;
-        }
-        film.spp += n;
-        let elapsed = start.elapsed().as_secs_f64();
-        progress.spp = film.spp;
-        progress.passes += 1;
-        progress.seconds = elapsed;
-        progress.paths = film.spp as u64 * film.pixels.len() as u64;
-        progress.samples_per_s = progress.paths as f64 / elapsed.max(1e-9);
-        progress.rays = rays.load(Ordering::Relaxed) + shadow.load(Ordering::Relaxed);
-        progress.shadow_rays = shadow.load(Ordering::Relaxed);
-        progress.nan_samples = nan.load(Ordering::Relaxed);
-        observer.on_pass(&progress, &film);
-        if observer.cancelled() {
-            // A stop is told from an end by what ended the render: the
-            // sample count reached (or the time limit spent) is an end,
-            // whenever the observer asks to stop.
-            let spp_done = target.is_some_and(|t| film.spp >= t);
-            let time_done = settings
-                .time_limit_s
-                .is_some_and(|limit| start.elapsed().as_secs_f64() >= limit);
-            cancelled = !(spp_done || time_done);
-            break;
-        }
-        // Size the next pass to take about pass_seconds, growing at most 2×,
-        // and never past the time limit.
-        let pass_time = pass_start.elapsed().as_secs_f64().max(1e-6);
-        let per_spp = pass_time / n as f64;
-        let mut next = (options.pass_seconds / per_spp)
-            .floor()
-            .clamp(1.0, 2.0 * n as f64);
-        if let Some(limit) = settings.time_limit_s {
-            let left = limit - elapsed;
-            if left <= 0.0 || left < 0.5 * per_spp {
-                break;
-            }
-            next = next.min((left / per_spp).floor().max(1.0));
-        }
-        pass_spp = next as u32;
+    let totals = kernel.pass(&mut film, first, count, observer);
+    let cancelled = totals.cancelled;
+    if !cancelled {
+        film.spp = count;
     }
+    let seconds = start.elapsed().as_secs_f64();
+    let paths = count as u64 * film.pixels.len() as u64;
     Output {
+        progress: Progress {
+            spp: film.spp,
+            spp_target: Some(count),
+            passes: 1,
+            seconds,
+            samples_per_s: paths as f64 / seconds.max(1e-9),
+            paths,
+            rays: totals.rays + totals.shadow_rays,
+            shadow_rays: totals.shadow_rays,
+            nan_samples: totals.nan,
+        },
         film,
-        progress,
         cancelled,
-    }
-}
-
-#[inline]
-fn integrate<S: Sampler>(
-    strategy: Strategy,
-    diffuse_only: bool,
-    scene: &Scene,
-    ray: Ray,
-    sampler: &mut S,
-    params: PathParams,
-    c: &mut Counters,
-) -> glam::Vec3 {
-    use integrator::li;
-    // A scene of only Lambertian surfaces gets a loop compiled for them
-    // alone: model only what a scene needs.
-    macro_rules! go {
-        ($st:expr) => {
-            if diffuse_only {
-                li::<S, { $st.id() }, false>(scene, ray, sampler, params, c)
-            } else {
-                li::<S, { $st.id() }, true>(scene, ray, sampler, params, c)
-            }
-        };
-    }
-    match strategy {
-        Strategy::Uniform => go!(Strategy::Uniform),
-        Strategy::Cosine => go!(Strategy::Cosine),
-        Strategy::Bsdf => go!(Strategy::Bsdf),
-        Strategy::Light => go!(Strategy::Light),
-        Strategy::Mis => go!(Strategy::Mis),
     }
 }

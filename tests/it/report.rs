@@ -296,3 +296,51 @@ fn compare_skips_strategies_that_cannot_reach_point_lights() {
         .filter(|row| row.sampler == SamplerKind::Stratified)
         .all(|row| row.note.is_some()));
 }
+
+/// A render split by sample index adds up to the render in one piece: the
+/// films of samples 0..5 and 5..16 summed are the film of 0..16, pixel by
+/// pixel, to f64 rounding (what a farm of workers relies on).
+#[test]
+fn batches_of_samples_add_up_to_the_whole_render() {
+    let text = radiant::scene::bundled("cornell-box").unwrap();
+    let scene = radiant::scene::load_str(text, &Default::default()).unwrap();
+    for sampler in [
+        SamplerKind::Independent,
+        SamplerKind::Sobol,
+        SamplerKind::Stratified,
+    ] {
+        let settings = Settings {
+            spp: Some(16),
+            sampler,
+            resolution: Some([32, 32]),
+            ..Settings::default()
+        };
+        let whole = render::render_samples(&scene, &settings, 0, 16, &render::NoObserver);
+        let a = render::render_samples(&scene, &settings, 0, 5, &render::NoObserver);
+        let b = render::render_samples(&scene, &settings, 5, 11, &render::NoObserver);
+        let full = render::render(
+            &scene,
+            &settings,
+            &PassOptions::default(),
+            &mut render::NoObserver,
+        );
+        for (i, w) in whole.film.pixels.iter().enumerate() {
+            for k in 0..3 {
+                let parts = a.film.pixels[i].sum[k] + b.film.pixels[i].sum[k];
+                let tol = 1e-12 * w.sum[k].abs().max(1e-30);
+                assert!(
+                    (parts - w.sum[k]).abs() <= tol,
+                    "{sampler:?} pixel {i}: {parts} vs {}",
+                    w.sum[k]
+                );
+                let prog = full.film.pixels[i].sum[k];
+                assert!(
+                    (prog - w.sum[k]).abs() <= tol,
+                    "{sampler:?} pixel {i}: progressive {prog} vs {}",
+                    w.sum[k]
+                );
+            }
+        }
+        assert_eq!(whole.film.spp, 16);
+    }
+}

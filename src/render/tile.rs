@@ -1,0 +1,156 @@
+//! The tile kernel: samples `s0..s0 + n` of every pixel of a chunk of the
+//! film, and a pass of it over every chunk on the rayon pool. The kernel is
+//! chosen once per render, monomorphized over what the render is — sampler,
+//! strategy, and whether every material is Lambertian — so nothing is
+//! decided per sample.
+
+use super::camera::Camera;
+use super::film::Accum;
+use super::geometry::Ray;
+use super::integrator::{li, Counters, PathParams};
+use super::sampler::{dims, Halton, Hammersley, Independent, Sampler, Sobol, Stratified};
+use super::{material, Film, Observer, SamplerKind, Scene, Settings, Strategy, CHUNK};
+use glam::Vec2;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+/// What a pass did.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct PassTotals {
+    pub rays: u64,
+    pub shadow_rays: u64,
+    /// Samples dropped for a NaN or infinite radiance.
+    pub nan: u64,
+    /// The observer asked to stop before every chunk was done.
+    pub cancelled: bool,
+}
+
+/// Renders samples `s0..s0 + n` of every pixel of chunk `ci` (the pixels
+/// `acc`) and returns the number of samples dropped as non-finite.
+type TileFn = fn(&Kernel, usize, &mut [Accum], u32, u32, &mut Counters) -> u64;
+
+pub(super) struct Kernel<'a> {
+    pub scene: &'a Scene,
+    pub camera: Camera,
+    pub settings: &'a Settings,
+    pub params: PathParams,
+    /// The sample count the sampler is built for (stratified and Hammersley
+    /// need it), u32::MAX for a time-limited render.
+    pub spp_for_sampler: u32,
+    tile: TileFn,
+}
+
+impl<'a> Kernel<'a> {
+    pub fn new(scene: &'a Scene, settings: &'a Settings) -> Self {
+        let camera = match settings.resolution {
+            Some([w, h]) => scene.camera.with_resolution(w, h),
+            None => scene.camera.clone(),
+        };
+        Kernel {
+            scene,
+            camera,
+            settings,
+            params: PathParams {
+                max_depth: settings.max_depth,
+                rr_depth: settings.rr_depth,
+            },
+            spp_for_sampler: settings.target_spp().unwrap_or(u32::MAX),
+            tile: choose(scene, settings),
+        }
+    }
+
+    /// Samples `s0..s0 + n` of every pixel of `film`, chunks in parallel.
+    /// Each chunk's sample count grows by `n` when it is done; the film's
+    /// count is the caller's to update.
+    pub fn pass(&self, film: &mut Film, s0: u32, n: u32, observer: &dyn Observer) -> PassTotals {
+        let cancel = AtomicBool::new(false);
+        let (rays, shadow, nan) = (AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0));
+        let counts = &mut film.chunk_spp;
+        film.pixels
+            .par_chunks_mut(CHUNK)
+            .zip(counts.par_iter_mut())
+            .enumerate()
+            .for_each(|(ci, (chunk, count))| {
+                if cancel.load(Ordering::Relaxed) || observer.cancelled() {
+                    cancel.store(true, Ordering::Relaxed);
+                    return;
+                }
+                let mut c = Counters::default();
+                let bad = (self.tile)(self, ci, chunk, s0, n, &mut c);
+                *count += n;
+                nan.fetch_add(bad, Ordering::Relaxed);
+                rays.fetch_add(c.rays, Ordering::Relaxed);
+                shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
+            });
+        PassTotals {
+            rays: rays.into_inner(),
+            shadow_rays: shadow.into_inner(),
+            nan: nan.into_inner(),
+            cancelled: cancel.into_inner(),
+        }
+    }
+}
+
+/// The tile kernel for this render.
+fn choose(scene: &Scene, settings: &Settings) -> TileFn {
+    // A scene of only Lambertian surfaces gets a loop compiled for them
+    // alone: model only what a scene needs.
+    let diffuse_only = scene.materials.iter().all(material::Material::is_lambert);
+    macro_rules! by_strategy {
+        ($s:ty, $general:expr) => {
+            match settings.strategy {
+                Strategy::Uniform => scalar_tile::<$s, { Strategy::Uniform.id() }, $general>,
+                Strategy::Cosine => scalar_tile::<$s, { Strategy::Cosine.id() }, $general>,
+                Strategy::Bsdf => scalar_tile::<$s, { Strategy::Bsdf.id() }, $general>,
+                Strategy::Light => scalar_tile::<$s, { Strategy::Light.id() }, $general>,
+                Strategy::Mis => scalar_tile::<$s, { Strategy::Mis.id() }, $general>,
+            }
+        };
+    }
+    macro_rules! by_materials {
+        ($s:ty) => {
+            if diffuse_only {
+                by_strategy!($s, false)
+            } else {
+                by_strategy!($s, true)
+            }
+        };
+    }
+    match settings.sampler {
+        SamplerKind::Independent => by_materials!(Independent),
+        SamplerKind::Stratified => by_materials!(Stratified),
+        SamplerKind::Halton => by_materials!(Halton),
+        SamplerKind::Hammersley => by_materials!(Hammersley),
+        SamplerKind::Sobol => by_materials!(Sobol),
+    }
+}
+
+/// One path at a time.
+fn scalar_tile<S: Sampler, const ST: u8, const GENERAL: bool>(
+    k: &Kernel,
+    ci: usize,
+    chunk: &mut [Accum],
+    s0: u32,
+    n: u32,
+    c: &mut Counters,
+) -> u64 {
+    let mut sampler = S::new(k.settings.seed, k.spp_for_sampler);
+    let width = k.camera.width;
+    let mut bad = 0u64;
+    for (i, acc) in chunk.iter_mut().enumerate() {
+        let pixel = (ci * CHUNK + i) as u32;
+        let (px, py) = (pixel % width, pixel / width);
+        for s in s0..s0 + n {
+            sampler.start(pixel, s);
+            let u = sampler.get2(dims::PIXEL);
+            let ray: Ray = k.camera.ray(Vec2::new(px as f32 + u.x, py as f32 + u.y));
+            let l = li::<S, ST, GENERAL>(k.scene, ray, &mut sampler, k.params, c);
+            if l.is_finite() {
+                acc.add(l);
+            } else {
+                bad += 1;
+            }
+        }
+    }
+    bad
+}
