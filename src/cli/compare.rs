@@ -387,6 +387,7 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
     );
     let options = PassOptions {
         pass_seconds: args.pass_seconds,
+        ..PassOptions::default()
     };
     let mut rows = Vec::new();
     let mut all_series = Vec::new();

@@ -37,6 +37,32 @@ pub struct RenderArgs {
     /// Print one JSON line of statistics at the end instead of a summary.
     #[arg(long)]
     pub stats: bool,
+    /// The path loop: `auto` (sixteen or eight paths at a time where the
+    /// render allows, else one), or `scalar`, `eight`, `sixteen` to compare
+    /// them. Every loop renders the same image.
+    #[arg(long, value_enum, default_value_t = LanesArg::Auto)]
+    pub lanes: LanesArg,
+}
+
+/// The values of `--lanes`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum LanesArg {
+    Auto,
+    Scalar,
+    Eight,
+    Sixteen,
+}
+
+impl LanesArg {
+    fn lanes(self) -> anyhow::Result<render::Lanes> {
+        Ok(match self {
+            LanesArg::Auto => render::Lanes::Auto,
+            LanesArg::Scalar => render::Lanes::Scalar,
+            LanesArg::Eight => render::Lanes::Eight,
+            LanesArg::Sixteen if render::Lanes::avx512() => render::Lanes::Sixteen,
+            LanesArg::Sixteen => anyhow::bail!("--lanes sixteen needs a CPU with AVX-512"),
+        })
+    }
 }
 
 impl RenderArgs {
@@ -91,8 +117,11 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
         pb
     });
     let mut observer = Bar { bar };
-    let out =
-        pool.install(|| render::render(&scene, &settings, &PassOptions::default(), &mut observer));
+    let options = PassOptions {
+        lanes: args.lanes.lanes()?,
+        ..PassOptions::default()
+    };
+    let out = pool.install(|| render::render(&scene, &settings, &options, &mut observer));
     if let Some(b) = &observer.bar {
         b.finish_and_clear();
     }
@@ -119,6 +148,7 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
             "estimated_rmse": err.rmse,
             "estimated_rel_mse": err.rel_mse,
             "threads": pool.current_num_threads(),
+            "lanes": out.lanes,
             "strategy": settings.strategy.name(),
             "sampler": settings.sampler.name(),
         });

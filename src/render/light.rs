@@ -1,12 +1,15 @@
 //! Light sources and next-event estimation: area emitters (any shape with
 //! `emission`), point lights and a constant environment.
 //!
-//! A light is chosen with probability proportional to its power, then a
+//! A light is chosen with probability proportional to its power (an area
+//! light of triangles: one of its triangles, with its light's probability
+//! times its share of the area, by one alias table over every piece), then a
 //! point on it: uniformly by area for triangles and disks, uniformly in the
 //! cone of directions it subtends for spheres seen from outside (by area from
 //! inside). [`Lights::pdf`] returns the same density for a direction that
 //! BSDF sampling found, so the two can be combined by MIS.
 
+use super::alias::AliasTable;
 use super::geometry::{affine_error, barycentric_error, gamma, luminance, spawn_origin, Ray};
 use super::shape::{Disk, Sphere};
 use super::warp;
@@ -18,11 +21,11 @@ use std::f32::consts::PI;
 /// shadow ray aimed at it skips.
 #[derive(Clone, Debug)]
 pub enum Emitter {
-    /// Triangles with a cumulative area table for choosing one.
+    /// Triangles (chosen among by [`Lights`]'s alias table, in proportion
+    /// to their area), their unit normals and their total area.
     Triangles {
         tris: Vec<[Vec3; 3]>,
         normals: Vec<Vec3>,
-        cdf: Vec<f32>,
         area: f32,
         prims: Vec<u32>,
     },
@@ -68,9 +71,15 @@ pub struct LightSample {
 
 pub struct Lights {
     pub list: Vec<Light>,
-    /// Probability of choosing each light, and its running sum.
+    /// Probability of choosing each light.
     pmf: Vec<f32>,
-    cdf: Vec<f32>,
+    /// What light sampling chooses among: each triangle of an area light of
+    /// triangles (its light's index and its own), and every other light
+    /// whole — with probability pmf(light) × the piece's share of its
+    /// light's area, by an alias table, so one uniform number and no search
+    /// picks the piece whatever the number of emitting triangles.
+    pieces: Vec<(u32, u32)>,
+    alias: AliasTable,
     pub environment: Option<u32>,
 }
 
@@ -85,12 +94,27 @@ impl Lights {
         } else {
             vec![1.0 / list.len().max(1) as f32; list.len()]
         };
-        let mut cdf = Vec::with_capacity(pmf.len());
-        let mut acc = 0.0f32;
-        for p in &pmf {
-            acc += p;
-            cdf.push(acc);
+        let mut pieces = Vec::new();
+        let mut weights = Vec::new();
+        for (i, l) in list.iter().enumerate() {
+            match l {
+                Light::Area {
+                    emitter: Emitter::Triangles { tris, area, .. },
+                    ..
+                } => {
+                    for (t, tri) in tris.iter().enumerate() {
+                        let a = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length() as f64;
+                        pieces.push((i as u32, t as u32));
+                        weights.push(pmf[i] as f64 * a / *area as f64);
+                    }
+                }
+                _ => {
+                    pieces.push((i as u32, 0));
+                    weights.push(pmf[i] as f64);
+                }
+            }
         }
+        let alias = AliasTable::new(&weights);
         let environment = list
             .iter()
             .position(|l| matches!(l, Light::Environment { .. }))
@@ -98,7 +122,8 @@ impl Lights {
         Lights {
             list,
             pmf,
-            cdf,
+            pieces,
+            alias,
             environment,
         }
     }
@@ -113,23 +138,27 @@ impl Lights {
         self.pmf[i as usize]
     }
 
-    /// Samples a light and a point on it as seen from `p`.
+    /// Samples a light and a point on it as seen from `p`: `u_select`
+    /// chooses the piece, `u` the point on it.
     #[inline]
     pub fn sample(&self, p: Vec3, u_select: f32, u: Vec2) -> Option<LightSample> {
-        if self.list.is_empty() {
+        if self.pieces.is_empty() {
             return None;
         }
-        let i = self
-            .cdf
-            .partition_point(|&c| c <= u_select)
-            .min(self.list.len() - 1);
-        let sel = self.pmf[i];
+        let (i, piece) = self.pieces[self.alias.sample(u_select)];
+        let sel = self.pmf[i as usize];
         if sel <= 0.0 {
             return None;
         }
-        let mut s = self.list[i].sample(p, u)?;
+        let mut s = self.list[i as usize].sample(p, piece, u)?;
         s.pdf *= sel;
         Some(s)
+    }
+
+    /// The pieces light sampling chooses among, and their alias table (see
+    /// the field's doc): for lanes that sample them by gathers.
+    pub fn pieces(&self) -> (&[(u32, u32)], &AliasTable) {
+        (&self.pieces, &self.alias)
     }
 
     /// The pdf `sample` would give to direction `wi` from `p` reaching light
@@ -152,8 +181,10 @@ impl Light {
         }
     }
 
+    /// A point on the light as seen from `p`; `piece` is the triangle of
+    /// an area light of triangles (ignored for other lights).
     #[inline]
-    fn sample(&self, p: Vec3, u: Vec2) -> Option<LightSample> {
+    fn sample(&self, p: Vec3, piece: u32, u: Vec2) -> Option<LightSample> {
         match self {
             Light::Point { p: lp, intensity } => {
                 let d = *lp - p;
@@ -192,7 +223,7 @@ impl Light {
                         return Some(sample);
                     }
                 }
-                let (y, ny, y_err, prim) = emitter.sample_area(u);
+                let (y, ny, y_err, prim) = emitter.sample_area(piece, u);
                 let d = y - p;
                 let dist2 = d.length_squared();
                 if dist2 == 0.0 {
@@ -256,30 +287,21 @@ impl Emitter {
         }
     }
 
-    /// A uniformly distributed point on the emitter: the point, its front
-    /// normal, the point's error bound and the primitive it is on.
+    /// A uniformly distributed point on the emitter (on triangle `piece` of
+    /// an emitter of triangles): the point, its front normal, the point's
+    /// error bound and the primitive it is on.
     #[inline]
-    fn sample_area(&self, u: Vec2) -> (Vec3, Vec3, Vec3, u32) {
+    fn sample_area(&self, piece: u32, u: Vec2) -> (Vec3, Vec3, Vec3, u32) {
         match self {
             Emitter::Triangles {
                 tris,
                 normals,
-                cdf,
-                area,
                 prims,
+                ..
             } => {
-                // Choose a triangle by area, then reuse the remainder of u.x.
-                let target = u.x * area;
-                let i = if tris.len() == 1 {
-                    0
-                } else {
-                    cdf.partition_point(|&c| c <= target).min(tris.len() - 1)
-                };
-                let lo = if i == 0 { 0.0 } else { cdf[i - 1] };
-                let w = (cdf[i] - lo).max(f32::MIN_POSITIVE);
-                let ux = ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON / 2.0);
+                let i = piece as usize;
                 let t = &tris[i];
-                let b = warp::uniform_triangle(Vec2::new(ux, u.y));
+                let b = warp::uniform_triangle(u);
                 let b0 = 1.0 - b.x - b.y;
                 let y = t[0] * b0 + t[1] * b.x + t[2] * b.y;
                 (y, normals[i], barycentric_error(t, b0, b.x, b.y), prims[i])

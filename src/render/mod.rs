@@ -6,12 +6,14 @@
 //! server's job runner are two such observers.
 
 pub mod accel;
+pub mod alias;
 pub mod camera;
 pub mod film;
 pub mod geometry;
 pub mod integrator;
 pub mod light;
 pub mod material;
+mod packet;
 mod progressive;
 pub mod sampler;
 pub mod scene;
@@ -186,11 +188,48 @@ impl Observer for NoObserver {}
 pub struct PassOptions {
     /// Aim for passes of about this many seconds (frames this often).
     pub pass_seconds: f64,
+    /// Which path loop renders: the fastest the render qualifies for, or
+    /// one chosen (tests compare them).
+    pub lanes: Lanes,
 }
 
 impl Default for PassOptions {
     fn default() -> Self {
-        PassOptions { pass_seconds: 0.25 }
+        PassOptions {
+            pass_seconds: 0.25,
+            lanes: Lanes::Auto,
+        }
+    }
+}
+
+/// The path loop a render runs (see `render::packet`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lanes {
+    /// Sixteen lanes where the CPU has AVX-512, else eight, for a render the
+    /// packet loop models; else one path at a time.
+    Auto,
+    /// One path at a time: the scalar loop, for every render.
+    Scalar,
+    /// Eight lanes (AVX2) where the render qualifies.
+    Eight,
+    /// Sixteen lanes (AVX-512) where the render qualifies and the CPU has it.
+    Sixteen,
+}
+
+impl Lanes {
+    /// Whether this CPU has the AVX-512 the sixteen-lane loop needs.
+    pub fn avx512() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::arch::is_x86_feature_detected!("avx512bw")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
     }
 }
 
@@ -201,6 +240,8 @@ pub struct Output {
     /// True if the observer stopped the render before it ended by itself
     /// (its sample count reached or its time limit spent).
     pub cancelled: bool,
+    /// Paths the loop traced at a time: 1 (the scalar loop), 8 or 16.
+    pub lanes: u32,
 }
 
 /// Renders `scene` with `settings` on the current rayon pool, in
@@ -211,12 +252,8 @@ pub fn render(
     options: &PassOptions,
     observer: &mut dyn Observer,
 ) -> Output {
-    progressive::run(
-        &tile::Kernel::new(scene, settings),
-        settings,
-        options,
-        observer,
-    )
+    let kernel = tile::Kernel::new(scene, settings, options.lanes);
+    progressive::run(&kernel, settings, options, observer)
 }
 
 /// Renders samples `first..first + count` of every pixel in one pass: a
@@ -230,7 +267,7 @@ pub fn render_samples(
     count: u32,
     observer: &dyn Observer,
 ) -> Output {
-    let kernel = tile::Kernel::new(scene, settings);
+    let kernel = tile::Kernel::new(scene, settings, Lanes::Auto);
     let mut film = Film::new(kernel.camera.width, kernel.camera.height);
     let start = Instant::now();
     let totals = kernel.pass(&mut film, first, count, observer);
@@ -254,5 +291,6 @@ pub fn render_samples(
         },
         film,
         cancelled,
+        lanes: kernel.lanes(),
     }
 }

@@ -82,5 +82,6 @@ pub(super) fn run(
         film,
         progress,
         cancelled,
+        lanes: kernel.lanes(),
     }
 }

@@ -8,8 +8,14 @@ use super::camera::Camera;
 use super::film::Accum;
 use super::geometry::Ray;
 use super::integrator::{li, Counters, PathParams};
+use super::packet::{self, PacketScene};
+use super::sampler::lanes::{IndependentLanes, LaneSampler, SobolLanes};
 use super::sampler::{dims, Halton, Hammersley, Independent, Sampler, Sobol, Stratified};
-use super::{material, Film, Observer, SamplerKind, Scene, Settings, Strategy, CHUNK};
+use super::simd::avx2::Avx2;
+#[cfg(target_arch = "x86_64")]
+use super::simd::avx512::Avx512;
+use super::simd::Simd;
+use super::{material, Film, Lanes, Observer, SamplerKind, Scene, Settings, Strategy, CHUNK};
 use glam::Vec2;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -37,14 +43,34 @@ pub(super) struct Kernel<'a> {
     /// The sample count the sampler is built for (stratified and Hammersley
     /// need it), u32::MAX for a time-limited render.
     pub spp_for_sampler: u32,
+    /// The scene as the packet loop reads it, when the render qualifies.
+    packet: Option<PacketScene<'a>>,
+    /// Paths at a time: 1, 8 or 16.
+    lanes: u32,
     tile: TileFn,
 }
 
 impl<'a> Kernel<'a> {
-    pub fn new(scene: &'a Scene, settings: &'a Settings) -> Self {
+    pub fn new(scene: &'a Scene, settings: &'a Settings, lanes: Lanes) -> Self {
         let camera = match settings.resolution {
             Some([w, h]) => scene.camera.with_resolution(w, h),
             None => scene.camera.clone(),
+        };
+        let packet = match lanes {
+            Lanes::Scalar => None,
+            _ => PacketScene::new(scene, settings),
+        };
+        let wide = match lanes {
+            Lanes::Auto => Lanes::avx512(),
+            Lanes::Sixteen => {
+                assert!(Lanes::avx512(), "sixteen lanes need a CPU with AVX-512");
+                true
+            }
+            _ => false,
+        };
+        let tile = match &packet {
+            Some(_) => choose_packet(settings, wide),
+            None => choose(scene, settings),
         };
         Kernel {
             scene,
@@ -55,8 +81,19 @@ impl<'a> Kernel<'a> {
                 rr_depth: settings.rr_depth,
             },
             spp_for_sampler: settings.target_spp().unwrap_or(u32::MAX),
-            tile: choose(scene, settings),
+            lanes: match (&packet, wide) {
+                (None, _) => 1,
+                (Some(_), false) => 8,
+                (Some(_), true) => 16,
+            },
+            packet,
+            tile,
         }
+    }
+
+    /// Paths the kernel traces at a time: 1 (the scalar loop), 8 or 16.
+    pub fn lanes(&self) -> u32 {
+        self.lanes
     }
 
     /// Samples `s0..s0 + n` of every pixel of `film`, chunks in parallel.
@@ -123,6 +160,100 @@ fn choose(scene: &Scene, settings: &Settings) -> TileFn {
         SamplerKind::Hammersley => by_materials!(Hammersley),
         SamplerKind::Sobol => by_materials!(Sobol),
     }
+}
+
+/// The packet kernel for this render (which qualifies for it), sixteen
+/// lanes or eight.
+fn choose_packet(settings: &Settings, wide: bool) -> TileFn {
+    macro_rules! by_strategy {
+        ($lanes:ident, $s:ident) => {
+            match settings.strategy {
+                Strategy::Cosine => $lanes::<$s, { Strategy::Cosine.id() }>,
+                Strategy::Bsdf => $lanes::<$s, { Strategy::Bsdf.id() }>,
+                Strategy::Light => $lanes::<$s, { Strategy::Light.id() }>,
+                Strategy::Mis => $lanes::<$s, { Strategy::Mis.id() }>,
+                Strategy::Uniform => {
+                    unreachable!("the packet loop does not model uniform sampling")
+                }
+            }
+        };
+    }
+    macro_rules! by_sampler {
+        ($lanes:ident) => {
+            match settings.sampler {
+                SamplerKind::Independent => by_strategy!($lanes, IndependentLanesKind),
+                SamplerKind::Sobol => by_strategy!($lanes, SobolLanesKind),
+                _ => unreachable!("the packet loop models the independent and Sobol samplers"),
+            }
+        };
+    }
+    if wide {
+        by_sampler!(sixteen)
+    } else {
+        by_sampler!(eight)
+    }
+}
+
+/// Eight paths at a time (AVX2).
+fn eight<L: LaneSamplerKind, const ST: u8>(
+    k: &Kernel,
+    ci: usize,
+    acc: &mut [Accum],
+    s0: u32,
+    n: u32,
+    c: &mut Counters,
+) -> u64 {
+    let ps = k.packet.as_ref().expect("a packet kernel has its scene");
+    packet::tile::<Avx2, L::Lanes<Avx2>, ST>(k, ps, ci, acc, s0, n, c)
+}
+
+/// Sixteen paths at a time (AVX-512, chosen only where the CPU has it).
+fn sixteen<L: LaneSamplerKind, const ST: u8>(
+    k: &Kernel,
+    ci: usize,
+    acc: &mut [Accum],
+    s0: u32,
+    n: u32,
+    c: &mut Counters,
+) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+        fn run<L: LaneSamplerKind, const ST: u8>(
+            k: &Kernel,
+            ci: usize,
+            acc: &mut [Accum],
+            s0: u32,
+            n: u32,
+            c: &mut Counters,
+        ) -> u64 {
+            let ps = k.packet.as_ref().expect("a packet kernel has its scene");
+            packet::tile::<Avx512, L::Lanes<Avx512>, ST>(k, ps, ci, acc, s0, n, c)
+        }
+        debug_assert!(Lanes::avx512());
+        // SAFETY: the kernel chooses sixteen lanes only after
+        // `Lanes::avx512()` found the features `run` is compiled for.
+        unsafe { run::<L, ST>(k, ci, acc, s0, n, c) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        eight::<L, ST>(k, ci, acc, s0, n, c)
+    }
+}
+
+/// A lane sampler for any lane width.
+trait LaneSamplerKind {
+    type Lanes<S: Simd>: LaneSampler<S>;
+}
+
+struct IndependentLanesKind;
+impl LaneSamplerKind for IndependentLanesKind {
+    type Lanes<S: Simd> = IndependentLanes<S>;
+}
+
+struct SobolLanesKind;
+impl LaneSamplerKind for SobolLanesKind {
+    type Lanes<S: Simd> = SobolLanes<S>;
 }
 
 /// One path at a time.

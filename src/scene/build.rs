@@ -236,12 +236,10 @@ fn normal_matrix(m: &DMat4) -> DMat3 {
 /// primitives), or None when they have no area.
 fn emitter_from_triangles(kept: Vec<([Vec3; 3], u32)>) -> Option<Emitter> {
     let (tris, prims): (Vec<[Vec3; 3]>, Vec<u32>) = kept.into_iter().unzip();
-    let mut cdf = Vec::with_capacity(tris.len());
-    let mut acc = 0.0f64;
-    for t in &tris {
-        acc += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length() as f64;
-        cdf.push(acc as f32);
-    }
+    let acc: f64 = tris
+        .iter()
+        .map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length() as f64)
+        .sum();
     let normals = tris
         .iter()
         .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())
@@ -249,7 +247,6 @@ fn emitter_from_triangles(kept: Vec<([Vec3; 3], u32)>) -> Option<Emitter> {
     (acc > 0.0).then_some(Emitter::Triangles {
         tris,
         normals,
-        cdf,
         area: acc as f32,
         prims,
     })

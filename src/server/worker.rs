@@ -381,7 +381,10 @@ fn execute(
     let out = render::render(
         &built,
         settings,
-        &PassOptions { pass_seconds },
+        &PassOptions {
+            pass_seconds,
+            ..PassOptions::default()
+        },
         &mut observer,
     );
     Ran::Done {

@@ -218,6 +218,11 @@ impl Bvh {
 }
 
 impl Bvh {
+    /// Whether this is the flat list (no nodes).
+    pub fn is_flat(&self) -> bool {
+        self.flat
+    }
+
     /// Every triangle in packs in the order given (the builder gives a
     /// shape's triangles together), and the analytic primitives.
     fn flat(prims: &[BuildPrim]) -> Self {

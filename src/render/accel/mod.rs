@@ -1,7 +1,7 @@
 //! The acceleration structure, with closest-hit and shadow (any-hit)
 //! queries over every primitive — triangles and the analytic spheres and
-//! disks — in one eight-wide BVH ([`bvh`]): eight child boxes per node and
-//! leaves of one or two packs of eight triangles ([`pack`]), each tested
+//! disks — in one eight-wide BVH (`bvh`): eight child boxes per node and
+//! leaves of one or two packs of eight triangles (`pack`), each tested
 //! against a ray in one AVX2 pass. A scene of a few dozen triangles (a
 //! Cornell box) gets no tree, only its packs, all tested.
 //!
@@ -13,7 +13,7 @@ mod bvh;
 mod pack;
 
 pub use bvh::WIDTH;
-pub use pack::LANES;
+pub use pack::{TriPack, LANES};
 
 use super::geometry::Ray;
 use super::shape::{Disk, Sphere, TriRay};
@@ -130,6 +130,48 @@ impl Accel {
             Slot::Sphere(i) => PrimRef::Sphere(i),
             Slot::Disk(i) => PrimRef::Disk(i),
         }
+    }
+
+    /// The tree's triangle packs as one slice of words (f32), and for every
+    /// primitive the word where its triangle's first coordinate is
+    /// (u32::MAX for an analytic primitive): coordinate `axis` of vertex
+    /// `v` is `LANES` · (3·v + axis) words further. For lanes of paths that
+    /// fetch their hits' vertices by gathers.
+    pub fn vertex_words(&self) -> (&[f32], Vec<u32>) {
+        const WORDS: usize = std::mem::size_of::<pack::TriPack>() / 4;
+        const _: () = assert!(std::mem::size_of::<pack::TriPack>() == 4 * (9 * LANES + LANES));
+        let packs: &[pack::TriPack] = self.bvh.as_ref().map_or(&[], |b| &b.packs);
+        // SAFETY: a TriPack is nine f32x8 and eight u32, 320 bytes without
+        // padding (checked above), so its memory is 80 initialized words,
+        // read here as f32.
+        let words = unsafe {
+            std::slice::from_raw_parts(packs.as_ptr() as *const f32, packs.len() * WORDS)
+        };
+        let index = self
+            .slots
+            .iter()
+            .map(|s| match *s {
+                Slot::Tri { lane, .. } => {
+                    let l = lane as usize;
+                    ((l / LANES) * WORDS + l % LANES) as u32
+                }
+                _ => u32::MAX,
+            })
+            .collect();
+        (words, index)
+    }
+
+    /// The packs of a flat list of triangles only (a small scene: see
+    /// `bvh::FLAT_MAX_TRIANGLES`), which every ray tests in order; None for
+    /// a tree or a list with analytic primitives.
+    pub fn flat_packs(&self) -> Option<&[TriPack]> {
+        let bvh = self.bvh.as_ref()?;
+        (bvh.is_flat() && bvh.analytic.is_empty()).then_some(&bvh.packs[..])
+    }
+
+    /// Whether any primitive is analytic (a sphere or a disk).
+    pub fn has_analytic(&self) -> bool {
+        self.slots.iter().any(|s| !matches!(s, Slot::Tri { .. }))
     }
 
     /// Every primitive, in the order the accel was built from.

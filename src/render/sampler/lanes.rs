@@ -36,10 +36,11 @@ pub fn to_unit<S: Simd>(bits: S::U) -> S::F {
     (bits >> 8).to_f32() * S::F::splat(1.0 / (1u32 << 24) as f32)
 }
 
-/// One dimension of the independent sampler, from the sample's key halves.
+/// Dimension `dim` (per lane) of the independent sampler, from the
+/// samples' key halves.
 #[inline(always)]
-pub fn independent<S: Simd>(lo: S::U, hi: S::U, dim: u32) -> S::F {
-    let h = hash32(hi ^ hash32(lo + S::U::splat(dim.wrapping_mul(0x9e37_79b9))));
+pub fn independent<S: Simd>(lo: S::U, hi: S::U, dim: S::U) -> S::F {
+    let h = hash32(hi ^ hash32(lo + dim * S::U::splat(0x9e37_79b9)));
     to_unit::<S>(h)
 }
 
@@ -112,10 +113,10 @@ const fn directions() -> [[u32; 4]; 16] {
 /// its block) of a pixel whose key is `pixel_key`, and the block number
 /// (`index >> 16`: each block of 2¹⁶ samples is another randomization).
 #[inline(always)]
-pub fn sobol_4d<S: Simd>(pixel_key: S::U, index: S::U, set: u32) -> [S::F; 4] {
+pub fn sobol_4d<S: Simd>(pixel_key: S::U, index: S::U, set: S::U) -> [S::F; 4] {
     let u = S::U::splat;
     let block = index >> 16;
-    let seed = hash32(pixel_key ^ hash32(block ^ u(set.wrapping_mul(0x2545_f491))));
+    let seed = hash32(pixel_key ^ hash32(block ^ (set * u(0x2545_f491))));
     // Shuffle the index: a nested uniform scramble, in the reversed domain.
     let shuffled = owen_scramble_rev(
         (index & u(0xffff)).reverse_bits(),
@@ -132,10 +133,14 @@ pub fn sobol_4d<S: Simd>(pixel_key: S::U, index: S::U, set: u32) -> [S::F; 4] {
         }
     }
     let keys = [0x912f_69ba, 0x174f_18ab, 0x691e_72ca, 0xb40c_c1b8];
-    [0, 1, 2, 3].map(|d| {
+    // (Loops, not closures: a closure would not inherit the caller's
+    // target features, and its intrinsics would become calls.)
+    let mut out = [S::F::zero(); 4];
+    for d in 0..4 {
         let scrambled = owen_scramble_rev(acc[d], hash32(seed ^ u(keys[d])));
-        to_unit::<S>(scrambled.reverse_bits())
-    })
+        out[d] = to_unit::<S>(scrambled.reverse_bits());
+    }
+    out
 }
 
 /// The per-pixel keys of a render's seed, a 64-bit key per sample (two
@@ -154,11 +159,98 @@ pub fn pixel_key(seed: u64, pixel: u32) -> u32 {
 /// [`independent`] on one lane.
 #[inline(always)]
 pub fn independent1(lo: u32, hi: u32, dim: u32) -> f32 {
-    independent::<Scalar>(U1(lo), U1(hi), dim).0
+    independent::<Scalar>(U1(lo), U1(hi), U1(dim)).0
 }
 
 /// [`sobol_4d`] on one lane.
 #[inline(always)]
 pub fn sobol_4d1(pixel_key: u32, index: u32, set: u32) -> [f32; 4] {
-    sobol_4d::<Scalar>(U1(pixel_key), U1(index), set).map(|F1(x)| x)
+    sobol_4d::<Scalar>(U1(pixel_key), U1(index), U1(set)).map(|F1(x)| x)
+}
+
+/// A sampler for lanes of paths, each lane its own pixel and sample index.
+pub trait LaneSampler<S: Simd>: Sized {
+    /// For a render of `seed` (the scalar sampler's mixed seed).
+    fn new(seed: u64) -> Self;
+    /// Lanes `fresh` start sample `index` of `pixel`.
+    fn start(&mut self, fresh: u32, pixel: &[u32], index: &[u32]);
+    /// Dimensions `first..first + 4` of each lane's sample (`first` a
+    /// multiple of four, per lane).
+    fn dims4(&self, first: S::U) -> [S::F; 4];
+}
+
+/// [`super::Independent`] for lanes.
+pub struct IndependentLanes<S: Simd> {
+    seed: u64,
+    lo: S::U,
+    hi: S::U,
+}
+
+impl<S: Simd> LaneSampler<S> for IndependentLanes<S> {
+    fn new(seed: u64) -> Self {
+        IndependentLanes {
+            seed,
+            lo: S::U::splat(0),
+            hi: S::U::splat(0),
+        }
+    }
+    #[inline(always)]
+    fn start(&mut self, fresh: u32, pixel: &[u32], index: &[u32]) {
+        let (mut lo, mut hi) = ([0u32; 16], [0u32; 16]);
+        self.lo.store(&mut lo);
+        self.hi.store(&mut hi);
+        let mut bits = fresh;
+        while bits != 0 {
+            let l = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            (lo[l], hi[l]) = sample_key(self.seed, pixel[l], index[l]);
+        }
+        self.lo = S::U::load(&lo);
+        self.hi = S::U::load(&hi);
+    }
+    #[inline(always)]
+    fn dims4(&self, first: S::U) -> [S::F; 4] {
+        let u = S::U::splat;
+        let mut out = [S::F::zero(); 4];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = independent::<S>(self.lo, self.hi, first + u(k as u32));
+        }
+        out
+    }
+}
+
+/// [`super::Sobol`] for lanes.
+pub struct SobolLanes<S: Simd> {
+    seed: u64,
+    key: S::U,
+    index: S::U,
+}
+
+impl<S: Simd> LaneSampler<S> for SobolLanes<S> {
+    fn new(seed: u64) -> Self {
+        SobolLanes {
+            seed,
+            key: S::U::splat(0),
+            index: S::U::splat(0),
+        }
+    }
+    #[inline(always)]
+    fn start(&mut self, fresh: u32, pixel: &[u32], index: &[u32]) {
+        let (mut key, mut idx) = ([0u32; 16], [0u32; 16]);
+        self.key.store(&mut key);
+        self.index.store(&mut idx);
+        let mut bits = fresh;
+        while bits != 0 {
+            let l = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            key[l] = pixel_key(self.seed, pixel[l]);
+            idx[l] = index[l];
+        }
+        self.key = S::U::load(&key);
+        self.index = S::U::load(&idx);
+    }
+    #[inline(always)]
+    fn dims4(&self, first: S::U) -> [S::F; 4] {
+        sobol_4d::<S>(self.key, self.index, first >> 2)
+    }
 }

@@ -179,6 +179,10 @@ impl Float for F8 {
     fn from_bits(u: U8) -> Self {
         unsafe { F8(_mm256_castsi256_ps(u.0)) }
     }
+    #[inline(always)]
+    fn to_u32(self) -> U8 {
+        unsafe { U8(_mm256_cvttps_epi32(self.0)) }
+    }
 }
 
 macro_rules! u8_op {
@@ -247,6 +251,17 @@ impl Uint for U8 {
     #[inline(always)]
     fn eq(self, o: Self) -> M8 {
         unsafe { M8(_mm256_castsi256_ps(_mm256_cmpeq_epi32(self.0, o.0))) }
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> M8 {
+        // Unsigned order is signed order with the top bit flipped.
+        unsafe {
+            let top = _mm256_set1_epi32(i32::MIN);
+            M8(_mm256_castsi256_ps(_mm256_cmpgt_epi32(
+                _mm256_xor_si256(o.0, top),
+                _mm256_xor_si256(self.0, top),
+            )))
+        }
     }
     #[inline(always)]
     fn select(m: M8, a: Self, b: Self) -> Self {

@@ -172,6 +172,10 @@ impl Float for F16 {
     fn from_bits(u: U16) -> Self {
         unsafe { F16(_mm512_castsi512_ps(u.0)) }
     }
+    #[inline(always)]
+    fn to_u32(self) -> U16 {
+        unsafe { U16(_mm512_cvttps_epi32(self.0)) }
+    }
 }
 
 macro_rules! u16_op {
@@ -240,6 +244,10 @@ impl Uint for U16 {
     #[inline(always)]
     fn eq(self, o: Self) -> M16 {
         unsafe { M16(_mm512_cmpeq_epi32_mask(self.0, o.0)) }
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> M16 {
+        unsafe { M16(_mm512_cmplt_epu32_mask(self.0, o.0)) }
     }
     #[inline(always)]
     fn select(m: M16, a: Self, b: Self) -> Self {

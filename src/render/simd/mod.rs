@@ -78,6 +78,8 @@ pub trait Float:
     fn select(m: Self::M, a: Self, b: Self) -> Self;
     fn to_bits(self) -> Self::U;
     fn from_bits(u: Self::U) -> Self;
+    /// Truncated toward zero to an integer (for 0 ≤ self < 2³¹).
+    fn to_u32(self) -> Self::U;
     /// Finite and not NaN.
     #[inline(always)]
     fn is_finite(self) -> Self::M {
@@ -116,6 +118,8 @@ pub trait Uint:
     fn store(self, out: &mut [u32]);
     fn lane(self, i: usize) -> u32;
     fn eq(self, o: Self) -> Self::M;
+    /// Unsigned less-than.
+    fn lt(self, o: Self) -> Self::M;
     fn select(m: Self::M, a: Self, b: Self) -> Self;
     /// The lanes' values as floats (exact below 2²⁴).
     fn to_f32(self) -> Self::F;

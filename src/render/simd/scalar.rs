@@ -158,6 +158,10 @@ impl Float for F1 {
     fn from_bits(u: U1) -> Self {
         F1(f32::from_bits(u.0))
     }
+    #[inline(always)]
+    fn to_u32(self) -> U1 {
+        U1(self.0 as i32 as u32)
+    }
 }
 
 macro_rules! u1_op {
@@ -222,6 +226,10 @@ impl Uint for U1 {
     #[inline(always)]
     fn eq(self, o: Self) -> M1 {
         M1(self.0 == o.0)
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> M1 {
+        M1(self.0 < o.0)
     }
     #[inline(always)]
     fn select(m: M1, a: Self, b: Self) -> Self {

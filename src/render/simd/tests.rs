@@ -47,6 +47,13 @@ fn agrees<S: Simd>() {
         assert_eq!(g.lane(i), 21 * i as u32);
         assert_eq!(iota.lane(i), i as u32);
         assert_eq!(fu.reverse_bits().lane(i), x.reverse_bits());
+        let y = S::U::splat(0x8000_1234);
+        assert_eq!(
+            (fu.lt(y).bits() >> i) & 1 == 1,
+            x < 0x8000_1234,
+            "unsigned lt lane {i}"
+        );
+        assert_eq!(S::F::splat(3.99).to_u32().lane(i), 3);
         assert_eq!(S::U::splat(1234).to_f32().lane(i), 1234.0);
     }
 }

@@ -1,0 +1,309 @@
+//! Ray queries of all lanes at once against a flat list of triangles (a
+//! small scene, which every ray tests whole): each triangle is broadcast and
+//! tested against every lane's ray in one pass of vector instructions, so a
+//! query costs no branch, no division and no call per ray and triangle.
+//!
+//! The test is the accel's watertight test (`TriRay`, `TriPack::test`)
+//! with the same arithmetic lane by lane: each lane's ray is sheared along
+//! its own dominant axis, chosen per lane by masks. Triangles are visited
+//! in the accel's order, pack by pack, with the same rule for the closest
+//! hit (strictly closer than the best so far), and a lane whose edge
+//! function is exactly zero is decided by the scalar test in f64 after the
+//! pack, as the scalar query does. So a lane finds exactly the hit the
+//! scalar query finds.
+
+use crate::render::accel::{TriPack, LANES};
+use crate::render::geometry::{gamma, Ray};
+use crate::render::shape::TriRay;
+use crate::render::simd::{Float, Mask, Simd, Uint, V3};
+use glam::Vec3;
+
+/// The lanes' rays in the sheared frame of the watertight test.
+struct Sheared<S: Simd> {
+    o: V3<S::F>,
+    /// Per role (x, y, z of the sheared frame): whether it is world axis 0,
+    /// or axis 1 (else axis 2).
+    is0: [S::M; 3],
+    is1: [S::M; 3],
+    /// Shear (x, y) and scale (z).
+    s: V3<S::F>,
+}
+
+/// `v`'s coordinate on the axis a mask pair names, per lane.
+#[inline(always)]
+fn pick<S: Simd>(v: V3<S::F>, is0: S::M, is1: S::M) -> S::F {
+    S::F::select(is0, v.x, S::F::select(is1, v.y, v.z))
+}
+
+impl<S: Simd> Sheared<S> {
+    /// `TriRay::new` for every lane.
+    #[inline(always)]
+    fn new(o: V3<S::F>, d: V3<S::F>) -> Self {
+        let a = d.abs();
+        let x_gt_y = a.x.gt(a.y);
+        let kz0 = x_gt_y & a.x.gt(a.z);
+        let kz1 = !x_gt_y & a.y.gt(a.z);
+        let kz2 = !(kz0 | kz1);
+        let dz = pick::<S>(d, kz0, kz1);
+        let neg = dz.lt(S::F::zero());
+        // kz = 0: (kx, ky) = (1, 2); kz = 1: (2, 0); kz = 2: (0, 1); swapped
+        // when the ray points down its axis.
+        let (kx0, kx1) = (kz2, kz0);
+        let (ky0, ky1) = (kz1, kz2);
+        let is0 = [
+            S::M::from_bits((neg & ky0).bits() | (!neg & kx0).bits()),
+            S::M::from_bits((neg & kx0).bits() | (!neg & ky0).bits()),
+            kz0,
+        ];
+        let is1 = [
+            S::M::from_bits((neg & ky1).bits() | (!neg & kx1).bits()),
+            S::M::from_bits((neg & kx1).bits() | (!neg & ky1).bits()),
+            kz1,
+        ];
+        let dx = pick::<S>(d, is0[0], is1[0]);
+        let dy = pick::<S>(d, is0[1], is1[1]);
+        Sheared {
+            o,
+            is0,
+            is1,
+            s: V3::new(dx / dz, dy / dz, S::F::splat(1.0) / dz),
+        }
+    }
+
+    /// A vertex relative to each lane's origin, sheared: (x, y, z).
+    #[inline(always)]
+    fn rel(&self, p: Vec3) -> (S::F, S::F, S::F) {
+        let a = V3::splat(p) - self.o;
+        let (ax, ay, az) = (
+            pick::<S>(a, self.is0[0], self.is1[0]),
+            pick::<S>(a, self.is0[1], self.is1[1]),
+            pick::<S>(a, self.is0[2], self.is1[2]),
+        );
+        (ax - self.s.x * az, ay - self.s.y * az, self.s.z * az)
+    }
+}
+
+/// What one triangle's test gave every lane.
+struct Tested<S: Simd> {
+    /// Lanes hit with `dt < t < t_max`.
+    hit: S::M,
+    /// Lanes with an edge function exactly zero (and not plainly outside).
+    on_edge: S::M,
+    t: S::F,
+    /// The edge functions of p1 and p2, and their sum (the barycentrics
+    /// are `v / det`, `w / det`).
+    v: S::F,
+    w: S::F,
+    det: S::F,
+}
+
+/// `TriPack::test` of one triangle against every lane.
+#[inline(always)]
+fn test<S: Simd>(r: &Sheared<S>, tri: [Vec3; 3], t_max: S::F) -> Tested<S> {
+    let zero = S::F::zero();
+    let (ax, ay, az) = r.rel(tri[0]);
+    let (bx, by, bz) = r.rel(tri[1]);
+    let (cx, cy, cz) = r.rel(tri[2]);
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let on_edge = u.eq(zero) | v.eq(zero) | w.eq(zero);
+    let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
+    let pos = u.gt(zero) | v.gt(zero) | w.gt(zero);
+    let outside = neg & pos;
+    let inside = !outside & !on_edge;
+    let mut out = Tested {
+        hit: S::M::splat(false),
+        on_edge: on_edge.and_not(outside),
+        t: zero,
+        v,
+        w,
+        det: zero,
+    };
+    if inside.none() {
+        return out;
+    }
+    let det = u + v + w;
+    let t = (u * az + v * bz + w * cz) / det;
+    let dt = delta_t::<S>(
+        ax.abs().max(bx.abs()).max(cx.abs()),
+        ay.abs().max(by.abs()).max(cy.abs()),
+        az.abs().max(bz.abs()).max(cz.abs()),
+        u.abs().max(v.abs()).max(w.abs()),
+        det.abs(),
+    );
+    out.hit = inside & t.gt(dt) & t.lt(t_max);
+    out.t = t;
+    out.det = det;
+    out
+}
+
+/// `shape::delta_t` for lanes, with the same arithmetic.
+#[inline(always)]
+fn delta_t<S: Simd>(max_x: S::F, max_y: S::F, max_z: S::F, max_e: S::F, det_abs: S::F) -> S::F {
+    let (g2, g3, g5) = (
+        S::F::splat(gamma(2)),
+        S::F::splat(gamma(3)),
+        S::F::splat(gamma(5)),
+    );
+    let delta_z = g3 * max_z;
+    let delta_x = g5 * (max_x + max_z);
+    let delta_y = g5 * (max_y + max_z);
+    let delta_e = S::F::splat(2.0) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    S::F::splat(3.0) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e) / det_abs
+}
+
+/// Lane `l` of a pack's triangles.
+#[inline(always)]
+fn triangle(pack: &TriPack, l: usize) -> [Vec3; 3] {
+    // (No closures in the lane code: they would not inherit the caller's
+    // target features.)
+    let v = &pack.v;
+    [
+        Vec3::new(
+            v[0][0].as_array()[l],
+            v[0][1].as_array()[l],
+            v[0][2].as_array()[l],
+        ),
+        Vec3::new(
+            v[1][0].as_array()[l],
+            v[1][1].as_array()[l],
+            v[1][2].as_array()[l],
+        ),
+        Vec3::new(
+            v[2][0].as_array()[l],
+            v[2][1].as_array()[l],
+            v[2][2].as_array()[l],
+        ),
+    ]
+}
+
+/// The lanes' scalar rays (for the rare test decided in f64).
+#[inline(always)]
+fn lane_ray<S: Simd>(o: V3<S::F>, d: V3<S::F>, l: usize, t_max: f32) -> Ray {
+    Ray {
+        o: Vec3::new(o.x.lane(l), o.y.lane(l), o.z.lane(l)),
+        d: Vec3::new(d.x.lane(l), d.y.lane(l), d.z.lane(l)),
+        t_max,
+    }
+}
+
+/// What the closest-hit query found per lane.
+pub(super) struct Hits<S: Simd> {
+    pub hit: S::M,
+    pub prim: S::U,
+    pub b1: S::F,
+    pub b2: S::F,
+}
+
+/// The closest hit of each lane in `active` along its ray (o, d, no end),
+/// `Accel::intersect` of a flat list, lanes at once.
+#[inline(always)]
+pub(super) fn closest<S: Simd>(
+    packs: &[TriPack],
+    o: V3<S::F>,
+    d: V3<S::F>,
+    active: S::M,
+) -> Hits<S> {
+    let r = Sheared::<S>::new(o, d);
+    let mut best_t = S::F::splat(f32::INFINITY);
+    let mut prim = S::U::splat(u32::MAX);
+    // The best hit's edge functions: its barycentrics are v / det, w / det
+    // (an edge hit's are stored with det = 1, exactly themselves).
+    let (mut bv, mut bw, mut bdet) = (S::F::zero(), S::F::zero(), S::F::splat(1.0));
+    for pack in packs {
+        let mut edges = [0u32; LANES];
+        let mut any_edge = 0u32;
+        for (l, edge) in edges.iter_mut().enumerate() {
+            let x = test::<S>(&r, triangle(pack, l), best_t);
+            let hit = x.hit & active;
+            best_t = S::F::select(hit, x.t, best_t);
+            prim = S::U::select(hit, S::U::splat(pack.ids[l]), prim);
+            bv = S::F::select(hit, x.v, bv);
+            bw = S::F::select(hit, x.w, bw);
+            bdet = S::F::select(hit, x.det, bdet);
+            *edge = (x.on_edge & active).bits();
+            any_edge |= *edge;
+        }
+        // Exactly on an edge in f32: the scalar test decides in f64, after
+        // the pack's other hits, as `Accel::intersect` does.
+        if any_edge != 0 {
+            let mut lanes = [[0.0f32; 16]; 4];
+            let mut pr = [0u32; 16];
+            for (v, out) in [best_t, bv, bw, bdet].into_iter().zip(lanes.iter_mut()) {
+                v.store(out);
+            }
+            prim.store(&mut pr);
+            let [t, v, w, det] = &mut lanes;
+            let mut bits = any_edge;
+            while bits != 0 {
+                let lane = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let tr = TriRay::new(&lane_ray::<S>(o, d, lane, f32::INFINITY));
+                for (l, &e) in edges.iter().enumerate() {
+                    if e & (1 << lane) == 0 {
+                        continue;
+                    }
+                    if let Some((th, b1, b2)) = tr.intersect(&triangle(pack, l), t[lane]) {
+                        (t[lane], pr[lane]) = (th, pack.ids[l]);
+                        (v[lane], w[lane], det[lane]) = (b1, b2, 1.0);
+                    }
+                }
+            }
+            best_t = S::F::load(t);
+            bv = S::F::load(v);
+            bw = S::F::load(w);
+            bdet = S::F::load(det);
+            prim = S::U::load(&pr);
+        }
+    }
+    let hit = !prim.eq(S::U::splat(u32::MAX));
+    let (b1, b2) = (bv / bdet, bw / bdet);
+    Hits { hit, prim, b1, b2 }
+}
+
+/// Whether anything but each lane's primitive `skip` blocks its segment
+/// from `o` to `o + d` (t in (0, 1)): `Accel::occluded` of a flat list,
+/// lanes at once. Lanes outside `active` are reported unoccluded.
+#[inline(always)]
+pub(super) fn occluded<S: Simd>(
+    packs: &[TriPack],
+    o: V3<S::F>,
+    d: V3<S::F>,
+    skip: S::U,
+    active: S::M,
+) -> S::M {
+    let r = Sheared::<S>::new(o, d);
+    let one = S::F::splat(1.0);
+    let mut blocked = S::M::splat(false);
+    for pack in packs {
+        let open = active.and_not(blocked);
+        if open.none() {
+            break;
+        }
+        let mut edges = [0u32; LANES];
+        let mut any_edge = 0u32;
+        for (l, edge) in edges.iter_mut().enumerate() {
+            let x = test::<S>(&r, triangle(pack, l), one);
+            let other = !skip.eq(S::U::splat(pack.ids[l]));
+            blocked = blocked | (x.hit & open & other);
+            *edge = (x.on_edge & open & other).bits();
+            any_edge |= *edge;
+        }
+        let mut bits = any_edge & !blocked.bits();
+        let mut extra = 0u32;
+        while bits != 0 {
+            let lane = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let tr = TriRay::new(&lane_ray::<S>(o, d, lane, 1.0));
+            let hit = edges.iter().enumerate().any(|(l, &e)| {
+                e & (1 << lane) != 0 && tr.intersect(&triangle(pack, l), 1.0).is_some()
+            });
+            if hit {
+                extra |= 1 << lane;
+            }
+        }
+        blocked = blocked | S::M::from_bits(extra);
+    }
+    blocked
+}

@@ -1,0 +1,741 @@
+//! The packet path tracer: eight (AVX2) or sixteen (AVX-512) paths at once,
+//! their state in lanes, every step between ray queries — camera rays,
+//! hit points, emission and its MIS weight, light sampling, the BSDF,
+//! roulette, ray spawning, and the samplers' random numbers — computed for
+//! all lanes in a few vector instructions without a branch per path. Rays
+//! are still traced one lane at a time through the BVH (incoherent rays
+//! gain little from packets; Embree falls back to single rays for them too).
+//! A lane whose path ends takes the next sample of the tile, so the lanes
+//! stay full until the tile's last samples.
+//!
+//! It models what most scenes are and nothing more: Lambertian materials
+//! without textures, triangles with flat normals, area lights made of
+//! triangles (a Cornell box, a mesh under a ceiling light), with the
+//! independent or Sobol sampler and any strategy but `uniform`.
+//! [`PacketScene::new`] says whether a render qualifies; any other renders
+//! with the scalar loop (`integrator::li`), which is the reference this loop
+//! follows: fed the same random numbers, a lane takes the path the scalar
+//! loop takes, with the same arithmetic in the same order (tested in
+//! `tests` below).
+
+mod flat;
+
+use super::accel::{PrimRef, TriPack};
+use super::film::Accum;
+use super::geometry::gamma;
+use super::integrator::{Counters, Strategy};
+use super::light::{Emitter, Light};
+use super::material::Bsdf;
+use super::sampler::lanes::LaneSampler;
+use super::sampler::{Independent, Sampler, Sobol};
+use super::simd::{Float, Mask, Simd, Uint, V3};
+use super::tile::Kernel;
+use super::warp::lanes as warp;
+use super::SamplerKind;
+use super::{camera::Projection, geometry::Ray, Scene, Settings, CHUNK};
+use glam::Vec3;
+
+const COSINE: u8 = Strategy::Cosine.id();
+const LIGHT: u8 = Strategy::Light.id();
+const MIS: u8 = Strategy::Mis.id();
+
+/// The scene as the packet loop reads it: flat arrays it gathers from.
+pub(super) struct PacketScene<'a> {
+    /// The BVH's triangle packs as words, and the word of each primitive's
+    /// first coordinate (see `Accel::vertex_words`).
+    words: &'a [f32],
+    prim_word: Vec<u32>,
+    /// The mixed seed the lane sampler starts from: the scalar sampler's.
+    sampler_seed: u64,
+    /// The scene's triangles when they are a flat list (a small scene):
+    /// then every lane's ray is tested at once (`flat`).
+    flat: Option<&'a [TriPack]>,
+    /// Each primitive's shape.
+    prim_shape: Vec<u32>,
+    /// Per shape: albedo (0 without material), whether it has a material
+    /// (1) or ends the path (0), whether it is a light (1), its emitted
+    /// radiance, and its light's probability and area (for the light's pdf
+    /// of a direction that found it).
+    albedo: [Vec<f32>; 3],
+    has_material: Vec<u32>,
+    is_light: Vec<u32>,
+    le: [Vec<f32>; 3],
+    light_pmf: Vec<f32>,
+    light_area: Vec<f32>,
+    /// Light pieces (emitting triangles): the alias table over them, and
+    /// each one's vertices, unit normal, radiance, pdf factor pmf / area
+    /// of its light, and primitive.
+    alias_prob: &'a [f32],
+    alias: &'a [u32],
+    piece_v: [[Vec<f32>; 3]; 3],
+    piece_n: [Vec<f32>; 3],
+    piece_le: [Vec<f32>; 3],
+    piece_area: Vec<f32>,
+    piece_pmf: Vec<f32>,
+    piece_prim: Vec<u32>,
+}
+
+impl<'a> PacketScene<'a> {
+    /// The packet form of `scene` for `settings`, or None when the render has
+    /// anything the packet loop does not model (see the module doc).
+    pub fn new(scene: &'a Scene, settings: &Settings) -> Option<Self> {
+        if !matches!(
+            settings.sampler,
+            SamplerKind::Independent | SamplerKind::Sobol
+        ) || settings.strategy == Strategy::Uniform
+            || scene.accel.has_analytic()
+            || scene.tris.iter().any(|t| t.normals.is_some())
+            || scene
+                .materials
+                .iter()
+                .any(|m| m.texture.is_some() || !m.is_lambert())
+        {
+            return None;
+        }
+        let (pieces, alias) = scene.lights.pieces();
+        let mut piece_v: [[Vec<f32>; 3]; 3] = Default::default();
+        let mut piece_n: [Vec<f32>; 3] = Default::default();
+        let mut piece_le: [Vec<f32>; 3] = Default::default();
+        let (mut piece_area, mut piece_pmf, mut piece_prim) = (Vec::new(), Vec::new(), Vec::new());
+        for &(light, tri) in pieces {
+            let Light::Area {
+                emitter:
+                    Emitter::Triangles {
+                        tris,
+                        normals,
+                        area,
+                        prims,
+                    },
+                le,
+            } = &scene.lights.list[light as usize]
+            else {
+                return None;
+            };
+            let t = tri as usize;
+            for (v, coords) in piece_v.iter_mut().enumerate() {
+                for (axis, c) in coords.iter_mut().enumerate() {
+                    c.push(tris[t][v][axis]);
+                }
+            }
+            for axis in 0..3 {
+                piece_n[axis].push(normals[t][axis]);
+                piece_le[axis].push(le[axis]);
+            }
+            piece_area.push(*area);
+            piece_pmf.push(scene.lights.pmf(light));
+            piece_prim.push(prims[t]);
+        }
+        let mut albedo: [Vec<f32>; 3] = Default::default();
+        let mut le: [Vec<f32>; 3] = Default::default();
+        let (mut has_material, mut is_light) = (Vec::new(), Vec::new());
+        let (mut light_pmf, mut light_area) = (Vec::new(), Vec::new());
+        for shape in &scene.shapes {
+            let a = match shape.material {
+                Some(m) => match scene.materials[m as usize].bsdf {
+                    Bsdf::Lambert(l) => l.albedo,
+                    _ => return None,
+                },
+                None => Vec3::ZERO,
+            };
+            for axis in 0..3 {
+                albedo[axis].push(a[axis]);
+                le[axis].push(shape.emission[axis]);
+            }
+            has_material.push(shape.material.is_some() as u32);
+            is_light.push(shape.light.is_some() as u32);
+            let (pmf, area) = match shape.light {
+                Some(l) => match &scene.lights.list[l as usize] {
+                    Light::Area {
+                        emitter: Emitter::Triangles { area, .. },
+                        ..
+                    } => (scene.lights.pmf(l), *area),
+                    _ => return None,
+                },
+                None => (0.0, 0.0),
+            };
+            light_pmf.push(pmf);
+            light_area.push(area);
+        }
+        let (words, prim_word) = scene.accel.vertex_words();
+        let prim_shape = scene
+            .accel
+            .prims()
+            .map(|p| match p {
+                PrimRef::Tri { tri, .. } => scene.tris[tri as usize].shape,
+                _ => 0,
+            })
+            .collect();
+        let (alias_prob, alias) = alias.tables();
+        Some(PacketScene {
+            words,
+            prim_word,
+            sampler_seed: lane_seed(settings),
+            flat: scene.accel.flat_packs(),
+            prim_shape,
+            albedo,
+            has_material,
+            is_light,
+            le,
+            light_pmf,
+            light_area,
+            alias_prob,
+            alias,
+            piece_v,
+            piece_n,
+            piece_le,
+            piece_area,
+            piece_pmf,
+            piece_prim,
+        })
+    }
+}
+
+/// The mixed seed the scalar sampler of this kind derives from the render's
+/// seed: the lanes must start from the same.
+fn lane_seed(settings: &Settings) -> u64 {
+    match settings.sampler {
+        SamplerKind::Independent => Independent::new(settings.seed, 0).seed_key(),
+        SamplerKind::Sobol => Sobol::new(settings.seed, 0).seed_key(),
+        _ => unreachable!("the packet loop models the independent and Sobol samplers"),
+    }
+}
+
+/// `table[idx]` per lane for three tables.
+///
+/// # Safety
+/// Every lane of `idx` must index within all three tables.
+#[inline(always)]
+unsafe fn gather3<S: Simd>(tables: &[Vec<f32>; 3], idx: S::U) -> V3<S::F> {
+    V3::new(
+        idx.gather_f32(&tables[0]),
+        idx.gather_f32(&tables[1]),
+        idx.gather_f32(&tables[2]),
+    )
+}
+
+/// [`super::geometry::spawn_origin`] for lanes, with the same arithmetic.
+#[inline(always)]
+fn spawn_origin<S: Simd>(p: V3<S::F>, p_err: V3<S::F>, n: V3<S::F>, w: V3<S::F>) -> V3<S::F> {
+    let d = n.abs().dot(p_err);
+    let offset = n.scale(d);
+    let offset = V3::select(w.dot(n).lt(S::F::zero()), -offset, offset);
+    let po = p + offset;
+    V3::new(
+        round_away::<S>(po.x, offset.x),
+        round_away::<S>(po.y, offset.y),
+        round_away::<S>(po.z, offset.z),
+    )
+}
+
+/// `q` rounded one float further in the direction of `o`'s sign.
+#[inline(always)]
+fn round_away<S: Simd>(q: S::F, o: S::F) -> S::F {
+    let up = next_up::<S>(q);
+    let down = -next_up::<S>(-q);
+    S::F::select(
+        o.gt(S::F::zero()),
+        up,
+        S::F::select(o.lt(S::F::zero()), down, q),
+    )
+}
+
+/// Vertex `v` of each lane's triangle, gathered from the tree's packs
+/// (`word`: the word of each lane's first coordinate).
+///
+/// # Safety
+/// Every lane's `word` must be a triangle's first coordinate in `words`.
+#[inline(always)]
+unsafe fn vertex<S: Simd>(words: &[f32], word: S::U, v: u32) -> V3<S::F> {
+    let x = word + S::U::splat(24 * v);
+    V3::new(
+        x.gather_f32(words),
+        (x + S::U::splat(8)).gather_f32(words),
+        (x + S::U::splat(16)).gather_f32(words),
+    )
+}
+
+/// [`super::geometry::next_up`] for lanes.
+#[inline(always)]
+fn next_up<S: Simd>(v: S::F) -> S::F {
+    let zero = S::F::zero();
+    let v0 = S::F::select(v.eq(zero), zero, v);
+    let bits = v0.to_bits();
+    let one = S::U::splat(1);
+    let stepped = S::F::from_bits(S::U::select(v0.ge(zero), bits + one, bits - one));
+    S::F::select(v0.eq(S::F::splat(f32::INFINITY)), v0, stepped)
+}
+
+/// [`super::warp::power_heuristic`] for lanes.
+#[inline(always)]
+fn power_heuristic<S: Simd>(a: S::F, b: S::F) -> S::F {
+    let (a2, b2) = (a * a, b * b);
+    let sum = a2 + b2;
+    let zero = S::F::zero();
+    let w = a2 / S::F::select(sum.eq(zero), S::F::splat(1.0), sum);
+    S::F::select(
+        a2.eq(S::F::splat(f32::INFINITY)),
+        S::F::splat(1.0),
+        S::F::select(sum.eq(zero), zero, w),
+    )
+}
+
+/// Duff et al.'s branchless orthonormal frame around `n`: its s and t axes.
+#[inline(always)]
+fn frame<S: Simd>(n: V3<S::F>) -> (V3<S::F>, V3<S::F>) {
+    let one = S::F::splat(1.0);
+    let sign = one.copysign(n.z);
+    let a = -one / (sign + n.z);
+    let b = n.x * n.y * a;
+    let s = V3::new(one + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    let t = V3::new(b, sign + n.y * n.y * a, -n.y);
+    (s, t)
+}
+
+/// What the lanes' paths are.
+struct Paths<S: Simd> {
+    active: S::M,
+    /// The tile item each lane renders (pixel · n + sample), and its pixel
+    /// within the chunk.
+    item: [u32; 16],
+    o: V3<S::F>,
+    d: V3<S::F>,
+    beta: V3<S::F>,
+    l: V3<S::F>,
+    pdf_dir: S::F,
+    prev_p: V3<S::F>,
+    specular: S::M,
+    depth: S::U,
+}
+
+/// Samples `s0..s0 + n` of every pixel of chunk `ci` (the pixels `acc`),
+/// `S::W` paths at a time. Returns the samples dropped as non-finite.
+#[inline(always)]
+pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
+    k: &Kernel,
+    ps: &PacketScene,
+    ci: usize,
+    acc: &mut [Accum],
+    s0: u32,
+    n: u32,
+    c: &mut Counters,
+) -> u64 {
+    let w = S::W;
+    let all = if w == 32 { u32::MAX } else { (1u32 << w) - 1 };
+    let splat = S::F::splat;
+    let usplat = S::U::splat;
+    let scene = k.scene;
+    let cam = &k.camera;
+    let (width, height) = (cam.width as f32, cam.height as f32);
+    let items = acc.len() as u32 * n;
+    let base_pixel = (ci * CHUNK) as u32;
+    let mut next_item = 0u32;
+    let mut sampler = L::new(ps.sampler_seed);
+    let mut bad = 0u64;
+    let mut p = Paths::<S> {
+        active: S::M::splat(false),
+        item: [0; 16],
+        o: V3::zero(),
+        d: V3::zero(),
+        beta: V3::zero(),
+        l: V3::zero(),
+        pdf_dir: S::F::zero(),
+        prev_p: V3::zero(),
+        specular: S::M::splat(false),
+        depth: usplat(0),
+    };
+    let max_depth = k.params.max_depth;
+    let rr_depth = k.params.rr_depth;
+    let inv_pi = splat(std::f32::consts::FRAC_1_PI);
+    // Per-lane scratch for the ray queries.
+    let mut lane = [[0.0f32; 16]; 6];
+    let (mut b1s, mut b2s) = ([0.0f32; 16], [0.0f32; 16]);
+    let mut prims = [0u32; 16];
+    loop {
+        // Lanes whose path ended take the next samples of the tile.
+        let free = all & !p.active.bits();
+        if free != 0 && next_item < items {
+            let (mut pixel, mut index) = ([0u32; 16], [0u32; 16]);
+            let (mut fx, mut fy) = ([0.0f32; 16], [0.0f32; 16]);
+            let mut fresh = 0u32;
+            let mut bits = free;
+            while bits != 0 && next_item < items {
+                let l = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                p.item[l] = next_item;
+                let px = base_pixel + next_item / n;
+                pixel[l] = px;
+                index[l] = s0 + next_item % n;
+                fx[l] = (px % cam.width) as f32;
+                fy[l] = (px / cam.width) as f32;
+                next_item += 1;
+                fresh |= 1 << l;
+            }
+            sampler.start(fresh, &pixel, &index);
+            let [u0, u1, _, _] = sampler.dims4(usplat(super::sampler::dims::PIXEL));
+            let film_x = S::F::load(&fx) + u0;
+            let film_y = S::F::load(&fy) + u1;
+            let nx = splat(2.0) * film_x / splat(width) - splat(1.0);
+            let ny = splat(1.0) - splat(2.0) * film_y / splat(height);
+            let (o, d) = match cam.projection {
+                Projection::Perspective { tan_half } => {
+                    let aspect = width / height;
+                    let d = V3::splat(cam.forward)
+                        + V3::splat(cam.right).scale(nx * splat(tan_half) * splat(aspect))
+                        + V3::splat(cam.up).scale(ny * splat(tan_half));
+                    (V3::splat(cam.origin), d.normalize())
+                }
+                Projection::Orthographic { extent } => {
+                    let o = V3::splat(cam.origin)
+                        + V3::splat(cam.right).scale(splat(0.5) * nx * splat(extent.x))
+                        + V3::splat(cam.up).scale(splat(0.5) * ny * splat(extent.y));
+                    (o, V3::splat(cam.forward))
+                }
+            };
+            let f = S::M::from_bits(fresh);
+            p.o = V3::select(f, o, p.o);
+            p.d = V3::select(f, d, p.d);
+            p.beta = V3::select(f, V3::splat(Vec3::ONE), p.beta);
+            p.l = V3::select(f, V3::zero(), p.l);
+            p.pdf_dir = S::F::select(f, S::F::zero(), p.pdf_dir);
+            p.prev_p = V3::select(f, p.o, p.prev_p);
+            p.specular = p.specular | f;
+            p.depth = S::U::select(f, usplat(0), p.depth);
+            p.active = p.active | f;
+        }
+        let active = p.active.bits();
+        if active == 0 {
+            break;
+        }
+
+        // Closest hits: all lanes at once in a flat list, else lane by lane.
+        c.rays += active.count_ones() as u64;
+        let (hit, prim, b1, b2) = match ps.flat {
+            Some(packs) => {
+                let h = flat::closest::<S>(packs, p.o, p.d, p.active);
+                (h.hit, h.prim, h.b1, h.b2)
+            }
+            None => {
+                for (v, out) in [p.o.x, p.o.y, p.o.z, p.d.x, p.d.y, p.d.z]
+                    .into_iter()
+                    .zip(lane.iter_mut())
+                {
+                    v.store(out);
+                }
+                let mut hit_bits = 0u32;
+                let mut bits = active;
+                while bits != 0 {
+                    let l = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let ray = Ray::new(
+                        Vec3::new(lane[0][l], lane[1][l], lane[2][l]),
+                        Vec3::new(lane[3][l], lane[4][l], lane[5][l]),
+                    );
+                    if let Some(h) = scene.accel.intersect(&ray) {
+                        hit_bits |= 1 << l;
+                        prims[l] = h.prim;
+                        b1s[l] = h.b1;
+                        b2s[l] = h.b2;
+                    } else {
+                        prims[l] = 0;
+                    }
+                }
+                (
+                    S::M::from_bits(hit_bits),
+                    S::U::load(&prims),
+                    S::F::load(&b1s),
+                    S::F::load(&b2s),
+                )
+            }
+        };
+        // Lanes that hit nothing read primitive 0 (masked out below).
+        let prim = S::U::select(hit, prim, usplat(0));
+
+        // The hit points: vertices gathered from the tree's packs.
+        // SAFETY: `prim` is a primitive of the scene in every lane (0 where
+        // nothing was hit), and every primitive is a triangle whose nine
+        // words lie within the packs.
+        let word = unsafe { prim.gather(&ps.prim_word) };
+        let (p0, p1, p2) = unsafe {
+            (
+                vertex::<S>(ps.words, word, 0),
+                vertex::<S>(ps.words, word, 1),
+                vertex::<S>(ps.words, word, 2),
+            )
+        };
+        let b0 = splat(1.0) - b1 - b2;
+        let pos = p0.scale(b0) + p1.scale(b1) + p2.scale(b2);
+        let p_err =
+            (p0.scale(b0).abs() + p1.scale(b1).abs() + p2.scale(b2).abs()).scale(splat(gamma(7)));
+        let cross = (p1 - p0).cross(p2 - p0);
+        let len = cross.length_squared().sqrt();
+        let ng_ok = len.gt(S::F::zero()) & len.is_finite();
+        let ng = V3::select(
+            ng_ok,
+            cross.scale(splat(1.0) / len),
+            V3::new(S::F::zero(), S::F::zero(), splat(1.0)),
+        );
+        let wo = -p.d;
+        let cos_o = wo.dot(ng);
+        let front = cos_o.gt(S::F::zero());
+        // SAFETY: every primitive has a shape.
+        let shape = unsafe { prim.gather(&ps.prim_shape) };
+
+        // Emission found by the path, weighted against light sampling.
+        let emits = hit & front & unsafe { shape.gather(&ps.is_light) }.eq(usplat(1));
+        if emits.any() {
+            let le = unsafe { gather3::<S>(&ps.le, shape) };
+            let w = match ST {
+                LIGHT => S::F::zero(),
+                MIS => {
+                    let dist2 = (pos - p.prev_p).length_squared();
+                    let cos_l = p.d.dot(ng).abs();
+                    let pmf = unsafe { shape.gather_f32(&ps.light_pmf) };
+                    let area = unsafe { shape.gather_f32(&ps.light_area) };
+                    let pdf_light = S::F::select(
+                        cos_l.eq(S::F::zero()),
+                        S::F::zero(),
+                        pmf * (dist2 / (cos_l * area)),
+                    );
+                    power_heuristic::<S>(p.pdf_dir, pdf_light)
+                }
+                _ => splat(1.0),
+            };
+            let w = S::F::select(p.specular, splat(1.0), w);
+            let add = p.beta.mul_elem(le).scale(w);
+            p.l = V3::select(emits, p.l + add, p.l);
+        }
+
+        // Which paths go on: a front face with a material, below the depth.
+        let below = p.depth.lt(usplat(max_depth));
+        let has_mat = unsafe { shape.gather(&ps.has_material) }.eq(usplat(1));
+        let go = hit & front & below & has_mat;
+        let albedo = unsafe { gather3::<S>(&ps.albedo, shape) };
+        let (fs, ft) = frame::<S>(ng);
+        let depth8 = p.depth * usplat(8);
+        let [ua0, ua1, ua2, ua3] = sampler.dims4(usplat(4) + depth8);
+        let [ub0, ub1, _, _] = sampler.dims4(usplat(8) + depth8);
+
+        // Next-event estimation.
+        if (ST == LIGHT || ST == MIS) && go.any() && !ps.piece_pmf.is_empty() {
+            // The piece, by the alias table.
+            let pieces = ps.alias.len() as u32;
+            let x = ub0 * splat(pieces as f32);
+            let trunc = x.to_u32();
+            let last = usplat(pieces - 1);
+            let bucket = S::U::select(trunc.lt(last), trunc, last);
+            let frac = x - bucket.to_f32();
+            let keep = frac.lt(unsafe { bucket.gather_f32(ps.alias_prob) });
+            let other = unsafe { bucket.gather(ps.alias) };
+            let piece = S::U::select(keep, bucket, other);
+            let (v0, v1, v2) = unsafe {
+                (
+                    gather3::<S>(&ps.piece_v[0], piece),
+                    gather3::<S>(&ps.piece_v[1], piece),
+                    gather3::<S>(&ps.piece_v[2], piece),
+                )
+            };
+            let (c1, c2) = warp::uniform_triangle(ua0, ua1);
+            let c0 = splat(1.0) - c1 - c2;
+            let y = v0.scale(c0) + v1.scale(c1) + v2.scale(c2);
+            let y_err = (v0.scale(c0).abs() + v1.scale(c1).abs() + v2.scale(c2).abs())
+                .scale(splat(gamma(7)));
+            let ny = unsafe { gather3::<S>(&ps.piece_n, piece) };
+            let dv = y - pos;
+            let dist2 = dv.length_squared();
+            let dist = dist2.sqrt();
+            let wi = V3::new(dv.x / dist, dv.y / dist, dv.z / dist);
+            let cos_l = -wi.dot(ny);
+            let area = unsafe { piece.gather_f32(&ps.piece_area) };
+            let pmf = unsafe { piece.gather_f32(&ps.piece_pmf) };
+            let pdf = dist2 / (cos_l * area) * pmf;
+            let cos_i = wi.dot(ng);
+            let f = albedo.scale(inv_pi * cos_i);
+            let f_nonzero = !(f.x.eq(S::F::zero()) & f.y.eq(S::F::zero()) & f.z.eq(S::F::zero()));
+            let valid = go
+                & dist2.gt(S::F::zero())
+                & cos_l.gt(S::F::zero())
+                & pdf.gt(S::F::zero())
+                & pdf.is_finite()
+                & cos_i.gt(S::F::zero())
+                & f_nonzero;
+            if valid.any() {
+                let target = spawn_origin::<S>(y, y_err, ny, -wi);
+                let o = spawn_origin::<S>(pos, p_err, ng, wi);
+                let sd = target - o;
+                let prim_l = unsafe { piece.gather(&ps.piece_prim) };
+                c.shadow_rays += valid.bits().count_ones() as u64;
+                let lit = match ps.flat {
+                    Some(packs) => valid.and_not(flat::occluded::<S>(packs, o, sd, prim_l, valid)),
+                    None => {
+                        let mut sh = [[0.0f32; 16]; 6];
+                        for (v, out) in [o.x, o.y, o.z, sd.x, sd.y, sd.z]
+                            .into_iter()
+                            .zip(sh.iter_mut())
+                        {
+                            v.store(out);
+                        }
+                        let mut skip = [0u32; 16];
+                        prim_l.store(&mut skip);
+                        let mut lit = 0u32;
+                        let mut bits = valid.bits();
+                        while bits != 0 {
+                            let l = bits.trailing_zeros() as usize;
+                            bits &= bits - 1;
+                            let ray = Ray {
+                                o: Vec3::new(sh[0][l], sh[1][l], sh[2][l]),
+                                d: Vec3::new(sh[3][l], sh[4][l], sh[5][l]),
+                                t_max: 1.0,
+                            };
+                            if !scene.accel.occluded(&ray, Some(skip[l])) {
+                                lit |= 1 << l;
+                            }
+                        }
+                        S::M::from_bits(lit)
+                    }
+                };
+                let w = if ST == MIS {
+                    power_heuristic::<S>(pdf, cos_i.max(S::F::zero()) * inv_pi)
+                } else {
+                    splat(1.0)
+                };
+                let le = unsafe { gather3::<S>(&ps.piece_le, piece) };
+                let add = p.beta.mul_elem(f).mul_elem(le).scale(w / pdf);
+                p.l = V3::select(lit, p.l + add, p.l);
+            }
+        }
+
+        // The next direction: cosine-weighted (the Lambertian BSDF's own).
+        let wl = warp::cosine_hemisphere(ua2, ua3);
+        let pdf = wl.z.max(S::F::zero()) * inv_pi;
+        let weight = if ST == COSINE {
+            // eval / pdf, as the scalar loop divides for `cosine`.
+            let f = inv_pi * wl.z;
+            V3::new(albedo.x * f / pdf, albedo.y * f / pdf, albedo.z * f / pdf)
+        } else {
+            albedo
+        };
+        let wi = (fs.scale(wl.x) + ft.scale(wl.y) + ng.scale(wl.z)).normalize();
+        let zero_w =
+            weight.x.eq(S::F::zero()) & weight.y.eq(S::F::zero()) & weight.z.eq(S::F::zero());
+        let (a, b) = (wi.dot(ng).gt(S::F::zero()), wl.z.gt(S::F::zero()));
+        let same_side = (a & b) | (!a & !b);
+        let mut cont = go & pdf.gt(S::F::zero()) & !zero_w & same_side;
+        let beta = p.beta.mul_elem(weight);
+        let mut beta = V3::select(cont, beta, p.beta);
+        if let Some(rr) = rr_depth {
+            let roulette = cont & !p.depth.lt(usplat(rr));
+            if roulette.any() {
+                let q = beta.max_element().min(splat(0.95));
+                let survive = ub1.lt(q);
+                cont = cont & (!roulette | survive);
+                let scaled = V3::new(beta.x / q, beta.y / q, beta.z / q);
+                beta = V3::select(roulette & survive, scaled, beta);
+            }
+        }
+        p.beta = beta;
+        p.pdf_dir = S::F::select(cont, pdf, p.pdf_dir);
+        p.specular = p.specular & !cont;
+        p.prev_p = V3::select(cont, pos, p.prev_p);
+        p.depth = S::U::select(cont, p.depth + usplat(1), p.depth);
+        let o = spawn_origin::<S>(pos, p_err, ng, wi);
+        p.o = V3::select(cont, o, p.o);
+        p.d = V3::select(cont, wi, p.d);
+
+        // Paths that ended give their radiance to their pixel.
+        let ended = active & !cont.bits();
+        if ended != 0 {
+            let (mut lx, mut ly, mut lz) = ([0.0f32; 16], [0.0f32; 16], [0.0f32; 16]);
+            p.l.x.store(&mut lx);
+            p.l.y.store(&mut ly);
+            p.l.z.store(&mut lz);
+            let mut bits = ended;
+            while bits != 0 {
+                let l = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let v = Vec3::new(lx[l], ly[l], lz[l]);
+                if v.is_finite() {
+                    acc[(p.item[l] / n) as usize].add(v);
+                } else {
+                    bad += 1;
+                }
+            }
+        }
+        p.active = cont;
+    }
+    bad
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{render, Lanes, NoObserver, PassOptions, SamplerKind, Settings, Strategy};
+    use crate::scene::{bundled, BuildLimits, SceneSource};
+
+    fn scene(name: &str) -> super::super::Scene {
+        SceneSource::from_json(bundled(name).expect("bundled scene"))
+            .and_then(|s| s.load(&BuildLimits::bundled()))
+            .and_then(|l| l.build())
+            .expect("the bundled scene builds")
+    }
+
+    /// The packet loop renders the image the scalar loop renders: fed the
+    /// same random numbers, each lane takes the scalar path, so per pixel
+    /// the sums agree but for the order the f64 sums were added in.
+    #[test]
+    fn the_packet_loop_renders_the_scalar_loops_image() {
+        let scene = scene("cornell-box");
+        let mut widths = vec![Lanes::Eight];
+        if Lanes::avx512() {
+            widths.push(Lanes::Sixteen);
+        }
+        for sampler in [SamplerKind::Independent, SamplerKind::Sobol] {
+            for strategy in [
+                Strategy::Cosine,
+                Strategy::Bsdf,
+                Strategy::Light,
+                Strategy::Mis,
+            ] {
+                let settings = Settings {
+                    spp: Some(4),
+                    max_depth: 7,
+                    rr_depth: Some(3),
+                    strategy,
+                    sampler,
+                    seed: 7,
+                    resolution: Some([48, 48]),
+                    ..Settings::default()
+                };
+                let run = |lanes| {
+                    let options = PassOptions {
+                        lanes,
+                        ..PassOptions::default()
+                    };
+                    render(&scene, &settings, &options, &mut NoObserver).film
+                };
+                for &lanes in &widths {
+                    let kernel = super::super::tile::Kernel::new(&scene, &settings, lanes);
+                    let want = if lanes == Lanes::Eight { 8 } else { 16 };
+                    assert_eq!(kernel.lanes(), want, "the Cornell box renders with packets");
+                }
+                let scalar = run(Lanes::Scalar);
+                let total: f64 = scalar.pixels.iter().map(|a| a.sum[0]).sum();
+                assert!(total > 0.0, "the Cornell box is lit");
+                for &lanes in &widths {
+                    let packet = run(lanes);
+                    let mut differ = 0;
+                    for (a, b) in scalar.pixels.iter().zip(&packet.pixels) {
+                        for k in 0..3 {
+                            let tol = 1e-12 * a.sum[k].abs().max(1e-30);
+                            if (a.sum[k] - b.sum[k]).abs() > tol {
+                                differ += 1;
+                            }
+                        }
+                    }
+                    assert_eq!(
+                        differ, 0,
+                        "{lanes:?} {sampler:?} {strategy:?}: {differ} pixel sums differ"
+                    );
+                }
+            }
+        }
+    }
+}
