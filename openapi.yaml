@@ -879,7 +879,7 @@ components:
           type: [integer, 'null']
           minimum: 1
           default: 64
-          description: Samples per pixel; null renders until time_limit_s.
+          description: Samples per pixel (a cap with target_error); null renders until time_limit_s or target_error.
         time_limit_s:
           type: [number, 'null']
           exclusiveMinimum: 0
@@ -895,6 +895,24 @@ components:
           minItems: 2
           maxItems: 2
           description: '[width, height], overriding the camera''s.'
+        target_error:
+          type: [number, 'null']
+          exclusiveMinimum: 0
+          maximum: 1
+          default: null
+          description: |
+            Stop when the image's estimated relative RMSE reaches this (e.g.
+            0.01): √relMSE, relMSE the mean over pixels and channels of
+            var / (mean² + 0.01), var the variance of each pixel's mean
+            estimated from its own samples. spp and time_limit_s stay caps;
+            progress.target_met says whether it was reached.
+        adaptive:
+          type: boolean
+          default: false
+          description: |
+            After 16 samples of every pixel, give each chunk of 128 pixels
+            samples in proportion to its share of the image's error, so the
+            image reaches target_error with fewer samples. Needs target_error.
     Scene:
       type: object
       description: |
@@ -1123,6 +1141,20 @@ components:
           type: integer
           minimum: 0
           description: Samples whose radiance was NaN or infinite, dropped from the image and counted here.
+        mean_spp:
+          type: number
+          minimum: 0
+          description: Samples per pixel on average (above spp, the count every pixel has, under adaptive sampling).
+        target_error:
+          type: [number, 'null']
+          description: The job's target relative RMSE (settings.target_error).
+        error:
+          type: [number, 'null']
+          minimum: 0
+          description: 'The estimated relative RMSE at the last check against the target: error now → target_error (null without a target).'
+        target_met:
+          type: [boolean, 'null']
+          description: Whether the estimated error has reached the target (null without one).
     ErrorEstimate:
       type: [object, 'null']
       description: The image's error estimated from its own per-pixel variance (null below 2 spp).

@@ -29,6 +29,16 @@ pub struct RenderArgs {
     /// Where samples are placed [default: sobol, or the settings file's].
     #[arg(long, value_parser = sampler_parser())]
     pub sampler: Option<SamplerKind>,
+    /// Stop when the image's estimated relative RMSE (√relMSE) reaches this,
+    /// e.g. 0.01; --spp and --time-limit-s stay caps (without --spp or a
+    /// settings file, there is no spp cap) [default: none].
+    #[arg(long, value_name = "E")]
+    pub target_error: Option<f64>,
+    /// Adaptive sampling: after a base count, samples go to the chunks of
+    /// pixels in proportion to their share of the image's error (with
+    /// --target-error).
+    #[arg(long)]
+    pub adaptive: bool,
     #[command(flatten)]
     pub paths: PathArgs,
     /// PNG exposure in stops (the image is multiplied by 2^exposure).
@@ -81,6 +91,15 @@ impl RenderArgs {
         if let Some(v) = self.sampler {
             s.sampler = v;
         }
+        if let Some(v) = self.target_error {
+            s.target_error = Some(v);
+            if self.spp.is_none() && self.paths.settings.is_none() {
+                s.spp = None;
+            }
+        }
+        if self.adaptive {
+            s.adaptive = true;
+        }
         validated(s)
     }
 }
@@ -93,7 +112,17 @@ impl Observer for Bar {
     fn on_pass(&mut self, p: &Progress, _film: &Film) {
         if let Some(bar) = &self.bar {
             bar.set_position(p.spp as u64);
-            bar.set_message(format!("{:.2} M samples/s", p.samples_per_s / 1e6));
+            let rate = format!("{:.2} M samples/s", p.samples_per_s / 1e6);
+            match (p.target_error, p.error) {
+                (Some(target), Some(e)) => {
+                    let eta = p.eta_s.map_or("?".into(), |s| format!("{s:.0} s"));
+                    bar.set_message(format!(
+                        "error {e:.4} → {target}, eta {eta}, {:.1} spp mean  {rate}",
+                        p.mean_spp
+                    ));
+                }
+                _ => bar.set_message(rate),
+            }
         }
     }
 }
@@ -147,6 +176,11 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
             "passes": p.passes,
             "estimated_rmse": err.rmse,
             "estimated_rel_mse": err.rel_mse,
+            "estimated_rel_rmse": err.rel_mse.sqrt(),
+            "mean_spp": p.mean_spp,
+            "target_error": settings.target_error,
+            "target_met": p.target_met,
+            "adaptive": settings.adaptive,
             "threads": pool.current_num_threads(),
             "lanes": out.lanes,
             "strategy": settings.strategy.name(),
@@ -165,6 +199,15 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
             settings.strategy.name(),
             settings.sampler.name()
         );
+        if let (Some(target), Some(met)) = (settings.target_error, p.target_met) {
+            let reached = if met { "reached" } else { "not reached" };
+            println!(
+                "target error {target}: {reached} (estimated relative RMSE {:.4}, {:.1} spp on average{})",
+                snapshot.error().rel_mse.sqrt(),
+                p.mean_spp,
+                if settings.adaptive { ", adaptive" } else { "" }
+            );
+        }
     }
     Ok(())
 }

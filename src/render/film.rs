@@ -110,6 +110,70 @@ impl Film {
         self.spp = n;
     }
 
+    /// Samples in the whole film (Σ over pixels of their counts).
+    pub fn total_samples(&self) -> u64 {
+        self.chunk_spp
+            .iter()
+            .enumerate()
+            .map(|(c, &n)| n as u64 * self.chunk_len(c) as u64)
+            .sum()
+    }
+
+    /// Pixels in chunk `c` (the last may be short).
+    pub fn chunk_len(&self, c: usize) -> usize {
+        CHUNK.min(self.pixels.len() - c * CHUNK)
+    }
+
+    /// Sets `spp` to the count every pixel has (the smallest chunk count),
+    /// after a pass that gave chunks different counts.
+    pub fn settle_spp(&mut self) {
+        self.spp = self.chunk_spp.iter().copied().min().unwrap_or(0);
+    }
+
+    /// Per chunk, Σ over its pixels and channels of s² / (mean² + 0.01),
+    /// with s² the unbiased sample variance of one sample: the chunk's
+    /// relative variance per sample, so its share of the image's relMSE is
+    /// this / (its count · 3 · pixels). NaN for a chunk under 2 samples.
+    pub fn chunk_rel_variance(&self) -> Vec<f64> {
+        use rayon::prelude::*;
+        self.pixels
+            .par_chunks(CHUNK)
+            .zip(self.chunk_spp.par_iter())
+            .map(|(px, &spp)| {
+                if spp < 2 {
+                    return f64::NAN;
+                }
+                let n = spp as f64;
+                let mut total = 0.0;
+                for a in px {
+                    for k in 0..3 {
+                        let m = a.sum[k] / n;
+                        let s2 = ((a.sum2[k] - n * m * m) / (n - 1.0)).max(0.0);
+                        // The mean as the snapshot rounds it, so the two
+                        // estimates agree.
+                        let mf = (m as f32) as f64;
+                        total += s2 / (mf * mf + 0.01);
+                    }
+                }
+                total
+            })
+            .collect()
+    }
+
+    /// The image's estimated relMSE: mean over pixels and channels of the
+    /// variance of each pixel's mean (with each chunk's own count) over
+    /// (mean² + 0.01), as [`Snapshot::error`] gives it, without building
+    /// the images. NaN while a chunk has under 2 samples.
+    pub fn estimated_rel_mse(&self) -> f64 {
+        let per = self.chunk_rel_variance();
+        let sum: f64 = per
+            .iter()
+            .zip(&self.chunk_spp)
+            .map(|(s, &n)| s / n as f64)
+            .sum();
+        sum / (3 * self.pixels.len()) as f64
+    }
+
     /// Mean and variance of the mean, per pixel and channel (in parallel:
     /// live frames take one per pass).
     pub fn snapshot(&self) -> Snapshot {

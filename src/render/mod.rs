@@ -48,6 +48,13 @@ pub struct Settings {
     pub seed: u64,
     /// `[width, height]`, overriding the camera's.
     pub resolution: Option<[u32; 2]>,
+    /// Stop when the image's estimated relative RMSE (√relMSE, relMSE the
+    /// mean over pixels and channels of var / (mean² + 0.01)) reaches this;
+    /// `spp` and `time_limit_s` stay caps.
+    pub target_error: Option<f64>,
+    /// After a base count, give each chunk of pixels samples in proportion to
+    /// its share of the image's error (needs `target_error`).
+    pub adaptive: bool,
 }
 
 impl Default for Settings {
@@ -61,6 +68,8 @@ impl Default for Settings {
             sampler: SamplerKind::Sobol,
             seed: 0,
             resolution: None,
+            target_error: None,
+            adaptive: false,
         }
     }
 }
@@ -93,8 +102,25 @@ impl Settings {
                 );
             }
         }
-        if self.spp.is_none() && self.time_limit_s.is_none() {
-            return err("spp", "spp may be null only with a time_limit_s".into());
+        if let Some(e) = self.target_error {
+            if !(e.is_finite() && e > 0.0 && e <= 1.0) {
+                return err(
+                    "target_error",
+                    format!("target_error must be a relative RMSE in (0, 1], e.g. 0.01, got {e}"),
+                );
+            }
+        }
+        if self.adaptive && self.target_error.is_none() {
+            return err(
+                "adaptive",
+                "adaptive sampling needs a target_error: it spends samples where the image's error is until the image reaches it".into(),
+            );
+        }
+        if self.spp.is_none() && self.time_limit_s.is_none() && self.target_error.is_none() {
+            return err(
+                "spp",
+                "spp may be null only with a time_limit_s or a target_error".into(),
+            );
         }
         if self.spp.is_none() && self.sampler.needs_sample_count() {
             return err(
@@ -167,6 +193,20 @@ pub struct Progress {
     pub shadow_rays: u64,
     /// Samples whose radiance was NaN or infinite, dropped (counted as zero).
     pub nan_samples: u64,
+    /// Samples per pixel on average (differs from `spp`, the count every
+    /// pixel has, under adaptive sampling).
+    pub mean_spp: f64,
+    /// The target relative RMSE, if the render has one.
+    pub target_error: Option<f64>,
+    /// The image's estimated relative RMSE (√ of the estimated relMSE) at
+    /// the last check against the target (renders with a target only).
+    pub error: Option<f64>,
+    /// Whether the estimated error has reached the target (renders with a
+    /// target only).
+    pub target_met: Option<bool>,
+    /// Seconds to the target, from the convergence rate measured so far
+    /// (renders with a target only; null until it is measurable).
+    pub eta_s: Option<f64>,
 }
 
 /// What watches a render. Called between passes, never concurrently.
@@ -244,6 +284,13 @@ pub struct Output {
     pub lanes: u32,
 }
 
+impl Output {
+    /// Whether the render reached its target error (None without one).
+    pub fn target_met(&self) -> Option<bool> {
+        self.progress.target_met
+    }
+}
+
 /// Renders `scene` with `settings` on the current rayon pool, in
 /// progressive passes, reporting to `observer` after each.
 pub fn render(
@@ -288,6 +335,8 @@ pub fn render_samples(
             rays: totals.rays + totals.shadow_rays,
             shadow_rays: totals.shadow_rays,
             nan_samples: totals.nan,
+            mean_spp: film.spp as f64,
+            ..Progress::default()
         },
         film,
         cancelled,

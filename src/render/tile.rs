@@ -100,6 +100,31 @@ impl<'a> Kernel<'a> {
     /// Each chunk's sample count grows by `n` when it is done; the film's
     /// count is the caller's to update.
     pub fn pass(&self, film: &mut Film, s0: u32, n: u32, observer: &dyn Observer) -> PassTotals {
+        self.pass_by_chunk(film, |_, _| (s0, n), observer)
+    }
+
+    /// `alloc[c]` more samples of every pixel of chunk `c`, continuing each
+    /// chunk's own sample indices (`chunk_spp[c]..chunk_spp[c] + alloc[c]`),
+    /// so a pixel's samples are always the first of its sequence, however
+    /// they were spread over passes.
+    pub fn pass_alloc(
+        &self,
+        film: &mut Film,
+        alloc: &[u32],
+        observer: &dyn Observer,
+    ) -> PassTotals {
+        assert_eq!(alloc.len(), film.chunk_spp.len());
+        self.pass_by_chunk(film, |ci, have| (have, alloc[ci]), observer)
+    }
+
+    /// Chunk `ci`, holding `have` samples, renders the samples
+    /// `s0..s0 + n` that `span(ci, have)` gives.
+    fn pass_by_chunk(
+        &self,
+        film: &mut Film,
+        span: impl Fn(usize, u32) -> (u32, u32) + Sync,
+        observer: &dyn Observer,
+    ) -> PassTotals {
         let cancel = AtomicBool::new(false);
         let (rays, shadow, nan) = (AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0));
         let counts = &mut film.chunk_spp;
@@ -108,6 +133,10 @@ impl<'a> Kernel<'a> {
             .zip(counts.par_iter_mut())
             .enumerate()
             .for_each(|(ci, (chunk, count))| {
+                let (s0, n) = span(ci, *count);
+                if n == 0 {
+                    return;
+                }
                 if cancel.load(Ordering::Relaxed) || observer.cancelled() {
                     cancel.store(true, Ordering::Relaxed);
                     return;

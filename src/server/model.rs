@@ -66,12 +66,29 @@ pub struct ProgressView {
     /// (counted as zero) and reported here.
     #[serde(default)]
     pub nan_samples: u64,
+    /// Samples per pixel on average (above `spp`, the count every pixel
+    /// has, under adaptive sampling).
+    #[serde(default)]
+    pub mean_spp: f64,
+    /// The relative RMSE the job stops at (its `target_error` setting).
+    #[serde(default)]
+    pub target_error: Option<f64>,
+    /// The image's estimated relative RMSE (√relMSE) at the last check
+    /// against the target: error now → `target_error`.
+    #[serde(default)]
+    pub error: Option<f64>,
+    /// Whether the estimated error has reached the target (null without a
+    /// target).
+    #[serde(default)]
+    pub target_met: Option<bool>,
 }
 
 impl ProgressView {
     pub fn queued(settings: &Settings) -> Self {
         ProgressView {
             spp_target: settings.target_spp(),
+            target_error: settings.target_error,
+            target_met: settings.target_error.map(|_| false),
             ..Default::default()
         }
     }
@@ -85,6 +102,15 @@ impl ProgressView {
                 let per_spp = p.seconds / p.spp as f64;
                 eta = Some(per_spp * (t.saturating_sub(p.spp)) as f64);
             }
+        }
+        if let (Some(_), Some(left)) = (settings.target_error, p.eta_s) {
+            // The ETA to the target, from the measured convergence rate
+            // (already no later than the caps allow).
+            eta = Some(left);
+            fraction = fraction.max(p.seconds / (p.seconds + left).max(1e-9));
+        }
+        if p.target_met == Some(true) {
+            fraction = 1.0;
         }
         if let Some(limit) = settings.time_limit_s {
             fraction = fraction.max(p.seconds / limit);
@@ -102,6 +128,10 @@ impl ProgressView {
             paths: p.paths,
             rays: p.rays,
             nan_samples: p.nan_samples,
+            mean_spp: p.mean_spp,
+            target_error: settings.target_error,
+            error: p.error,
+            target_met: p.target_met,
         }
     }
 }

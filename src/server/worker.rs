@@ -724,7 +724,7 @@ pub struct JobObserver {
 impl Observer for JobObserver {
     fn on_pass(&mut self, p: &Progress, film: &Film) {
         let t0 = Instant::now();
-        let done = p.spp_target.is_some_and(|t| p.spp >= t);
+        let done = p.spp_target.is_some_and(|t| p.spp >= t) || p.target_met == Some(true);
         let due = self.last_frame.is_none_or(|t| t.elapsed() >= self.interval);
         let seconds = (p.seconds - self.overhead_s).max(1e-9);
         let record =

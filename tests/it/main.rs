@@ -4,6 +4,7 @@
 
 mod common;
 
+mod adaptive;
 mod agreement;
 mod cli;
 mod convergence;
