@@ -1,4 +1,4 @@
-//! `radiant`: serve, render, compare.
+//! `radiant`: serve, worker, render, compare.
 
 use clap::{Parser, Subcommand};
 
@@ -17,6 +17,9 @@ struct Cli {
 enum Command {
     /// Start the HTTP rendering service.
     Serve(radiant::server::ServeArgs),
+    /// Render batches of the jobs of a farm's PostgreSQL database (no HTTP
+    /// API): start any number, on any number of machines.
+    Worker(radiant::server::WorkerArgs),
     /// Render one image.
     Render(radiant::cli::render::RenderArgs),
     /// Compare strategies × samplers on one scene by efficiency against a
@@ -31,6 +34,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(args) => radiant::server::run(args),
+        Command::Worker(args) => radiant::server::run_worker(args),
         Command::Render(args) => radiant::cli::render::command(args),
         Command::Compare(args) => radiant::cli::compare::command(args),
         Command::Healthcheck(args) => radiant::server::healthcheck(args),

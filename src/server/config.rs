@@ -17,6 +17,18 @@ pub struct ServeArgs {
     /// is locked while the server runs.
     #[arg(long, default_value = "data", env = "RADIANT_DATA_DIR")]
     pub data_dir: PathBuf,
+    /// Keep jobs, batches and images in this PostgreSQL database instead of
+    /// SQLite under --data-dir (which then holds only uploaded assets), so
+    /// `radiant worker`s on other machines render its jobs too: e.g.
+    /// postgres://radiant:secret@db:5432/radiant.
+    #[arg(long, env = "RADIANT_DATABASE_URL", hide_env_values = true)]
+    pub database: Option<String>,
+    /// With --database: leave the rendering to the workers (this server
+    /// only serves the API and merges their batches).
+    #[arg(long, requires = "database")]
+    pub no_render: bool,
+    #[command(flatten)]
+    pub batches: crate::server::BatchArgs,
     /// Jobs rendered at once (they share the worker threads).
     #[arg(long, default_value_t = 1)]
     pub concurrency: usize,
@@ -152,6 +164,12 @@ impl Default for ConnLimits {
 #[derive(Debug, Clone)]
 pub struct Config {
     pub data_dir: PathBuf,
+    /// A PostgreSQL URL: the farm's store instead of SQLite.
+    pub database: Option<String>,
+    /// With a database: whether this server renders batches too.
+    pub render: bool,
+    /// How the farm cuts and leases batches.
+    pub batches: crate::server::BatchArgs,
     /// Jobs rendered at once; 0 starts no workers (jobs only queue: for
     /// tests of the queue itself).
     pub concurrency: usize,
@@ -189,6 +207,9 @@ impl Config {
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         Config {
             data_dir: data_dir.into(),
+            database: None,
+            render: true,
+            batches: Default::default(),
             concurrency: 1,
             threads: None,
             frame_interval: Duration::from_millis(500),
@@ -214,6 +235,9 @@ impl From<&ServeArgs> for Config {
     fn from(a: &ServeArgs) -> Self {
         Config {
             data_dir: a.data_dir.clone(),
+            database: a.database.clone(),
+            render: !a.no_render,
+            batches: a.batches.clone(),
             concurrency: a.concurrency.max(1),
             threads: a.threads,
             frame_interval: Duration::from_millis(a.frame_interval_ms.max(10)),

@@ -195,11 +195,36 @@ pub fn is_storage_fault_io(e: &std::io::Error) -> bool {
     )
 }
 
-/// The same for SQLite: read-only, full, I/O error, cannot open.
+/// The same for the database: SQLite read-only, full, I/O error, cannot
+/// open; PostgreSQL not reachable (refused, reset, timed out), out of
+/// resources (disk full), shutting down or read-only.
 pub fn is_storage_fault_sql(e: &sqlx::Error) -> bool {
+    use std::io::ErrorKind as K;
     match e {
-        sqlx::Error::Io(io) => is_storage_fault_io(io),
+        sqlx::Error::Io(io) => {
+            is_storage_fault_io(io)
+                || matches!(
+                    io.kind(),
+                    K::ConnectionRefused
+                        | K::ConnectionReset
+                        | K::ConnectionAborted
+                        | K::BrokenPipe
+                        | K::UnexpectedEof
+                        | K::TimedOut
+                        | K::NotConnected
+                )
+        }
+        sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed => true,
         sqlx::Error::Database(d) => {
+            if let Some(pg) = d.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
+                let c = pg.code();
+                // 08 connection, 53 insufficient resources, 57P admin
+                // shutdown, 25006 read-only transaction.
+                return c.starts_with("08")
+                    || c.starts_with("53")
+                    || c.starts_with("57P")
+                    || c == "25006";
+            }
             // The primary result code is the low byte of the extended one.
             let code = d.code().and_then(|c| c.parse::<i32>().ok()).unwrap_or(0) & 0xff;
             // SQLITE_PERM 3, READONLY 8, IOERR 10, FULL 13, CANTOPEN 14.

@@ -140,8 +140,10 @@ async fn cancel_job(State(state): State<AppState>, JobId(id): JobId) -> Result<R
             state.remove_live(id);
             tracing::info!(%id, "queued job canceled");
         } else {
-            // Running: the render stops at its next tile; wait for the
-            // worker to save the last frame and record the end.
+            // Running: the render stops at its next tile (in a farm, every
+            // worker's within a second); wait for the last frame to be
+            // saved and the end recorded.
+            state.store.request_cancel(id).await?;
             let mut rx = live.state.subscribe();
             drop(live);
             let _ = tokio::time::timeout(

@@ -13,8 +13,9 @@
 //! response helpers; one file per resource (`jobs.rs`, `streams.rs`,
 //! `reference.rs`, `comparisons.rs`, `assets.rs`, `share.rs`, `hub.rs`,
 //! `ops.rs`, `dashboard.rs`); `worker.rs` the queue and the renders;
-//! `store.rs` SQLite and the job files; `auth.rs`, `cors.rs`, `guard.rs`
-//! who may call.
+//! `store.rs` the job store (SQLite and files, or PostgreSQL); `farm/` one
+//! job across many machines on PostgreSQL (batches, `radiant worker`);
+//! `auth.rs`, `cors.rs`, `guard.rs` who may call.
 //!
 //! Rendering, scene parsing and image encoding never run on the async
 //! threads: they run on blocking threads inside one shared rayon pool.
@@ -26,6 +27,7 @@ mod config;
 pub mod cors;
 mod dashboard;
 mod error;
+pub mod farm;
 mod guard;
 mod http;
 mod hub;
@@ -45,6 +47,7 @@ mod worker;
 
 pub use config::{Config, ConnLimits, Limits, ServeArgs};
 pub use error::ApiError;
+pub use farm::{run_worker, BatchArgs, WorkerArgs};
 pub use model::{JobView, Status};
 pub use probe::{healthcheck, HealthcheckArgs};
 pub use routes::{app, ROUTES};
@@ -101,8 +104,11 @@ fn lock_data_dir(dir: &std::path::Path) -> anyhow::Result<std::fs::File> {
     Ok(file)
 }
 
-/// Locks and opens the store in `config.data_dir`, requeues jobs left
-/// running, and starts the workers on the current tokio runtime.
+/// Locks and opens the store (SQLite in `config.data_dir`, or PostgreSQL
+/// at `config.database`), requeues jobs a crash left running (SQLite), and
+/// starts the workers on the current tokio runtime: with PostgreSQL, the
+/// farm's coordinator and (unless `config.render` is off) a worker loop of
+/// the farm.
 pub async fn start(config: Config) -> anyhow::Result<AppState> {
     if let Some(t) = &config.token {
         if t.chars().count() < auth::MIN_TOKEN_LEN || t.trim() != t {
@@ -115,7 +121,14 @@ pub async fn start(config: Config) -> anyhow::Result<AppState> {
     let auth = auth::Auth::new(config.token.as_deref())?;
     let cors = cors::Policy::parse(&config.cors_origins)?;
     let lock = lock_data_dir(&config.data_dir)?;
-    let store = store::Store::open(&config.data_dir).await?;
+    let store = match &config.database {
+        Some(url) => store::Store::open_postgres(url, &config.data_dir).await?,
+        None => store::Store::open(&config.data_dir).await?,
+    };
+    let db_lock = match store.pg() {
+        Some(p) => Some(farm::lock_server(p).await?),
+        None => None,
+    };
     let asset_dir = config.asset_dir();
     tokio::fs::create_dir_all(&asset_dir)
         .await
@@ -151,15 +164,36 @@ pub async fn start(config: Config) -> anyhow::Result<AppState> {
         hub: tokio::sync::broadcast::Sender::new(hub::CAPACITY),
         held_bytes: AtomicUsize::new(0),
         lock: Mutex::new(Some(lock)),
+        db_lock: Mutex::new(db_lock),
     });
     let state = AppState(inner);
-    // Queued jobs get their live entry so streams can follow them.
-    for view in state.store.queued().await? {
+    // Unfinished jobs get their live entry so streams can follow them
+    // (with SQLite only queued ones are left: recovery requeued the rest).
+    for view in state.store.unfinished().await? {
         state.insert_live(worker::Live::new(view));
     }
     let mut workers = Vec::new();
-    for n in 0..state.config.concurrency {
-        workers.push(tokio::spawn(worker::worker(state.clone(), n)));
+    if let Some(pg) = state.store.pg().cloned() {
+        workers.push(tokio::spawn(farm::coordinator::run(state.clone())));
+        if state.config.render {
+            let name = format!("server:{}", std::process::id());
+            let opts = farm::worker::Options::new(
+                name,
+                &state.config.batches,
+                state.config.build_limits(),
+            );
+            workers.push(tokio::spawn(farm::worker::work(
+                farm::Farm::new(pg),
+                state.pool.clone(),
+                Arc::new(opts),
+                state.shutdown_signal(),
+                Arc::new(farm::worker::Tally::default()),
+            )));
+        }
+    } else {
+        for n in 0..state.config.concurrency {
+            workers.push(tokio::spawn(worker::worker(state.clone(), n)));
+        }
     }
     *state.workers.lock().unwrap_or_else(|e| e.into_inner()) = workers;
     Ok(state)
@@ -276,7 +310,12 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .await
         .with_context(|| format!("cannot listen on {addr}"))?;
     let local = listener.local_addr()?;
-    tracing::info!(addr = %local, data_dir = %args.data_dir.display(), "radiant serving");
+    tracing::info!(
+        addr = %local,
+        data_dir = %args.data_dir.display(),
+        store = if state.store.is_farm() { "postgres" } else { "sqlite" },
+        "radiant serving"
+    );
     {
         use std::io::Write;
         let mut out = std::io::stdout();

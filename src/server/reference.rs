@@ -52,9 +52,9 @@ impl ReferenceSpec {
     }
 }
 
-/// Where an uploaded reference lives.
-pub fn upload_path(store: &Store, id: Uuid) -> std::path::PathBuf {
-    store.references_dir().join(format!("{id}.exr"))
+/// Where an uploaded reference lives in the store.
+pub fn upload_key(id: Uuid) -> String {
+    format!("references/{id}.exr")
 }
 
 /// Checks at submission that the reference exists and has the render's
@@ -81,18 +81,13 @@ pub async fn check(
             }
         },
         ReferenceSpec::Upload(id) => {
-            let path = upload_path(&state.store, *id);
-            let bytes = match tokio::fs::read(&path).await {
-                Ok(b) => b,
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    return Err(bad(
-                        "unknown_reference",
-                        format!(
+            let Some(bytes) = state.store.get_file(&upload_key(*id)).await? else {
+                return Err(bad(
+                    "unknown_reference",
+                    format!(
                         "no uploaded reference with id {id}; upload one with POST /v1/references"
                     ),
-                    ))
-                }
-                Err(e) => return Err(e.into()),
+                ));
             };
             let img = tokio::task::spawn_blocking(move || crate::image::decode_exr(&bytes))
                 .await?
@@ -130,22 +125,27 @@ pub async fn check(
     Ok(())
 }
 
-/// Loads the image when the job starts (call from a blocking thread).
-/// `job_status` tells the state of a referenced job; the error says why
-/// there is no image.
-pub fn load(
+/// Loads the image when the job starts. `job_status` tells the state of a
+/// referenced job; the error says why there is no image.
+pub async fn load(
     store: &Store,
     spec: &ReferenceSpec,
     job_status: Option<Status>,
 ) -> Result<Image, String> {
-    match spec {
+    let (bytes, what): (Vec<u8>, String) = match spec {
         ReferenceSpec::Bundled(name) => {
             let r = crate::scene::bundled_reference(name)
                 .ok_or_else(|| format!("no bundled reference named {name:?}"))?;
-            crate::image::decode_exr(r.exr).map_err(|e| format!("bundled reference {name}: {e}"))
+            (r.exr.to_vec(), format!("bundled reference {name}"))
         }
-        ReferenceSpec::Upload(id) => crate::image::read_exr(&upload_path(store, *id))
-            .map_err(|e| format!("uploaded reference {id}: {e}")),
+        ReferenceSpec::Upload(id) => {
+            let what = format!("uploaded reference {id}");
+            match store.get_file(&upload_key(*id)).await {
+                Ok(Some(b)) => (b, what),
+                Ok(None) => return Err(format!("{what}: it is not in the store")),
+                Err(e) => return Err(format!("{what}: {e:#}")),
+            }
+        }
         ReferenceSpec::Job(id) => {
             if job_status != Some(Status::Completed) {
                 return Err(format!(
@@ -153,10 +153,19 @@ pub fn load(
                     job_status.map_or("gone", Status::as_str)
                 ));
             }
-            crate::image::read_exr(&store.job_dir(*id).join("image.exr"))
-                .map_err(|e| format!("the image of reference job {id}: {e}"))
+            let what = format!("the image of reference job {id}");
+            match store.get_file(&format!("jobs/{id}/image.exr")).await {
+                Ok(Some(b)) => (b, what),
+                Ok(None) => return Err(format!("{what}: it is not in the store")),
+                Err(e) => return Err(format!("{what}: {e:#}")),
+            }
         }
-    }
+    };
+    tokio::task::spawn_blocking(move || {
+        crate::image::decode_exr(&bytes).map_err(|e| format!("{what}: {e}"))
+    })
+    .await
+    .map_err(|e| e.to_string())?
 }
 
 /// The bundled references, for `GET /v1/references`.
@@ -197,8 +206,9 @@ async fn upload(
         }
     }
     let id = Uuid::new_v4();
-    let path = upload_path(&state.store, id);
+    let checked = body.clone();
     let (w, h) = tokio::task::spawn_blocking(move || -> Result<(u32, u32), ApiError> {
+        let body = checked;
         let img = crate::image::decode_exr(&body).map_err(|e| {
             ApiError::unprocessable(
                 "invalid_reference",
@@ -213,10 +223,10 @@ async fn upload(
                 "the image has NaN or infinite pixels",
             ));
         }
-        super::worker::write_durable(&path, &body)?;
         Ok((img.width, img.height))
     })
     .await??;
+    state.store.put_file(&upload_key(id), body.to_vec()).await?;
     tracing::info!(%id, width = w, height = h, "reference uploaded");
     let loc = format!("/v1/references/{id}");
     Ok(created(
@@ -239,9 +249,8 @@ async fn get_one(
         message: format!("no uploaded reference with id {id:?}"),
     };
     let uuid: Uuid = id.parse().map_err(|_| not_found())?;
-    match tokio::fs::read(upload_path(&state.store, uuid)).await {
-        Ok(b) => Ok(([(header::CONTENT_TYPE, "image/x-exr")], b).into_response()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(not_found()),
-        Err(e) => Err(e.into()),
+    match state.store.get_file(&upload_key(uuid)).await? {
+        Some(b) => Ok(([(header::CONTENT_TYPE, "image/x-exr")], b).into_response()),
+        None => Err(not_found()),
     }
 }

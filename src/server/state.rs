@@ -47,6 +47,9 @@ pub struct Inner {
     /// the store (the OS drops it when the process dies, `kill -9`
     /// included).
     pub(super) lock: Mutex<Option<std::fs::File>>,
+    /// With PostgreSQL: the connection holding the database's server lock
+    /// (one server per database; its session ends when the process dies).
+    pub(super) db_lock: Mutex<Option<sqlx::PgConnection>>,
 }
 
 /// At most this much scene text has its parsed scene kept in memory for
@@ -157,6 +160,14 @@ impl AppState {
             }
         }
         self.store.close().await;
+        let db_lock = self
+            .db_lock
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        if let Some(c) = db_lock {
+            let _ = sqlx::Connection::close(c).await;
+        }
         // Another server may use the folder now.
         drop(self.lock.lock().unwrap_or_else(|e| e.into_inner()).take());
     }
@@ -272,16 +283,12 @@ impl AppState {
         }
         let v = self.view(id).await?;
         if v.has_image && v.status.is_terminal() {
-            let path = self
-                .store
-                .job_dir(id)
-                .join(format!("image.{}", format.ext()));
-            match tokio::fs::read(&path).await {
-                Ok(b) => return Ok((Bytes::from(b), None)),
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    tracing::error!(%id, path = %path.display(), "the image file of a finished job is missing");
+            let key = format!("jobs/{id}/image.{}", format.ext());
+            match self.store.get_file(&key).await? {
+                Some(b) => return Ok((Bytes::from(b), None)),
+                None => {
+                    tracing::error!(%id, key, "the image file of a finished job is missing");
                 }
-                Err(e) => return Err(e.into()),
             }
         }
         Err(ApiError::NotFound {
@@ -304,10 +311,15 @@ impl AppState {
     /// removed in the data folder and in its jobs folder, and a write
     /// transaction in the database. For `/healthz`.
     pub async fn store_writable(&self) -> Result<(), String> {
-        let dirs = [
-            self.config.data_dir.clone(),
-            self.store.job_dir(Uuid::nil()).with_file_name(""),
-        ];
+        // A farm's server keeps only uploaded assets in its data folder.
+        let dirs = if self.store.is_farm() {
+            vec![self.config.data_dir.clone()]
+        } else {
+            vec![
+                self.config.data_dir.clone(),
+                self.store.job_dir(Uuid::nil()).with_file_name(""),
+            ]
+        };
         tokio::task::spawn_blocking(move || {
             for d in dirs {
                 let p = d.join(format!(".healthz-{}", Uuid::new_v4()));

@@ -179,8 +179,9 @@ pub async fn worker(state: AppState, n: usize) {
     tracing::debug!(worker = n, "worker stopped");
 }
 
-/// How a render ended, as seen from the blocking thread.
-enum Ran {
+/// How a render ended, as seen from the blocking thread (or, in a farm,
+/// from the merged batches).
+pub(super) enum Ran {
     Done {
         film: Box<Film>,
         progress: Progress,
@@ -225,19 +226,12 @@ async fn run_job(state: &AppState, job: Claimed) {
         None => None,
     };
 
-    let observer = JobObserver {
-        inner: state.0.clone(),
-        live: live.clone(),
-        settings: job.settings.clone(),
-        interval: state.config.frame_interval,
-        last_frame: None,
-        seq: 0,
-        last_paths: 0,
-        progress: ProgressView::queued(&job.settings),
-        error: None,
-        reference: None,
-        overhead_s: 0.0,
-        last_point_s: 0.0,
+    let observer = JobObserver::new(state, &live, &job.settings);
+    let reference = match &job.reference {
+        None => Ok(None),
+        Some(spec) => reference::load(&state.store, spec, ref_status)
+            .await
+            .map(Some),
     };
     let scene = SceneToRun {
         prepared: live.take_prepared(state),
@@ -247,18 +241,10 @@ async fn run_job(state: &AppState, job: Claimed) {
     let pool = state.pool.clone();
     let pass_seconds = state.config.frame_interval.as_secs_f64().clamp(0.02, 0.25);
     let settings = job.settings;
-    let reference = job.reference;
-    let store = state.store.clone();
     let live2 = live.clone();
     let handle = tokio::task::spawn_blocking(move || {
         let run = AssertUnwindSafe(move || {
-            pool.install(|| {
-                let reference = match &reference {
-                    None => Ok(None),
-                    Some(spec) => reference::load(&store, spec, ref_status).map(Some),
-                };
-                execute(scene, &settings, reference, pass_seconds, observer, &live2)
-            })
+            pool.install(|| execute(scene, &settings, reference, pass_seconds, observer, &live2))
         });
         let ran = std::panic::catch_unwind(run).unwrap_or_else(|panic| {
             let msg = panic
@@ -413,7 +399,7 @@ fn storage_failure(what: &str, e: &anyhow::Error) -> JobFailure {
 /// Ends a run: requeued when the server stopped it; otherwise its files
 /// are saved and its end recorded — `failed` when a file cannot be
 /// written, never a `completed` without its image.
-async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
+pub(super) async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
     let id = live.id;
     let user_cancel = live.cancel.load(Ordering::Relaxed);
     if matches!(ran, Ran::Done { cancelled: true, .. } if !user_cancel) {
@@ -537,20 +523,25 @@ async fn save_final_image(
     if !has_pixels {
         return Ok(None);
     }
-    let dir = state.store.job_dir(live.id);
-    let live = live.clone();
-    tokio::task::spawn_blocking(move || {
+    let (frame, err, exr) = tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
         let snap = film.snapshot();
         let err = ErrorView::from_estimate(snap.error());
         let frame = Arc::new(Frame::new(seq + 1, film.spp, snap.mean)?);
         let exr = frame.exr_blocking().map_err(|e| anyhow::anyhow!(e))?;
-        std::fs::create_dir_all(&dir)?;
-        write_durable(&dir.join("image.png"), &frame.png)?;
-        write_durable(&dir.join("image.exr"), &exr)?;
-        live.frame.send_replace(Some(frame));
-        Ok(Some(err))
+        Ok((frame, err, exr))
     })
-    .await?
+    .await??;
+    let id = live.id;
+    state
+        .store
+        .put_file(&format!("jobs/{id}/image.png"), frame.png.to_vec())
+        .await?;
+    state
+        .store
+        .put_file(&format!("jobs/{id}/image.exr"), exr.to_vec())
+        .await?;
+    live.frame.send_replace(Some(frame));
+    Ok(Some(err))
 }
 
 /// Records the end in the store, then in memory. A store that cannot be
@@ -640,23 +631,22 @@ fn forget(state: &AppState, id: Uuid) {
 
 /// Keeps the run's series with the job's images, for `GET .../report`.
 async fn save_report(state: &AppState, live: &Live) -> anyhow::Result<()> {
-    let series = live.series();
-    let dir = state.store.job_dir(live.id);
-    tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
-        std::fs::create_dir_all(&dir)?;
-        write_durable(&dir.join("report.json"), &serde_json::to_vec(&series)?)?;
-        Ok(())
-    })
-    .await?
+    let series = serde_json::to_vec(&live.series())?;
+    state
+        .store
+        .put_file(&format!("jobs/{}/report.json", live.id), series)
+        .await
 }
 
 /// The stored series of a finished job, if it was saved.
 pub async fn stored_series(state: &AppState, id: Uuid) -> anyhow::Result<Option<Series>> {
-    let path = state.store.job_dir(id).join("report.json");
-    match tokio::fs::read(&path).await {
-        Ok(b) => Ok(Some(serde_json::from_slice(&b)?)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e.into()),
+    match state
+        .store
+        .get_file(&format!("jobs/{id}/report.json"))
+        .await?
+    {
+        Some(b) => Ok(Some(serde_json::from_slice(&b)?)),
+        None => Ok(None),
     }
 }
 
@@ -716,6 +706,30 @@ pub struct JobObserver {
     overhead_s: f64,
     /// Render time of the series' last point.
     last_point_s: f64,
+}
+
+impl JobObserver {
+    pub(super) fn new(state: &AppState, live: &Arc<Live>, settings: &Settings) -> JobObserver {
+        JobObserver {
+            inner: state.0.clone(),
+            live: live.clone(),
+            settings: settings.clone(),
+            interval: state.config.frame_interval,
+            last_frame: None,
+            seq: 0,
+            last_paths: 0,
+            progress: ProgressView::queued(settings),
+            error: None,
+            reference: None,
+            overhead_s: 0.0,
+            last_point_s: 0.0,
+        }
+    }
+
+    /// What the true error of the series is measured against.
+    pub(super) fn set_reference(&mut self, reference: Option<Image>) {
+        self.reference = reference.map(Arc::new);
+    }
 }
 
 impl Observer for JobObserver {

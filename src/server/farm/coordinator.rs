@@ -1,0 +1,333 @@
+//! The farm's server side: it renders nothing itself (its own worker loop
+//! is `worker.rs`), it follows the running jobs in the database.
+//!
+//! Ten times a second it reads the running jobs. For each one it keeps the
+//! merged film in memory (loaded from `results` when it first sees the job,
+//! so a restarted server goes on where the last one stopped), merges the
+//! job's done batches into it (see [`Farm::merge`]), and feeds the merged
+//! film to the same observer a one-machine render reports to: progress,
+//! frames, the series and `/events` come out as they do on one machine.
+//! Then it ends the job when its samples are all merged, its time is spent
+//! with no batch in flight, a cancel was asked for, or a worker could not
+//! build its scene — through the same end as a one-machine render
+//! (final image, report, record).
+//!
+//! Merging writes the whole merged film back (48 bytes a pixel), so it is
+//! done at most every frame interval, and no faster than about 50 MB/s of
+//! film for big images.
+//!
+//! PostgreSQL away: the loop backs off (up to 5 s) and goes on; the jobs
+//! stay running, workers keep their rendered batches until they can write
+//! them.
+
+use super::{add_sums, Farm, Totals};
+use crate::render::{Film, Progress, Settings};
+use crate::server::model::{rfc3339, JobFailure, Status};
+use crate::server::reference;
+use crate::server::worker::{self, JobObserver, Live, Ran};
+use crate::server::AppState;
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use uuid::Uuid;
+
+/// Film bytes merged per second at most (each merge rewrites the film).
+const MERGE_BYTES_PER_S: f64 = 50e6;
+
+/// A running job as the coordinator follows it.
+struct Tracked {
+    live: Arc<Live>,
+    film: Box<Film>,
+    totals: Totals,
+    observer: Box<JobObserver>,
+    settings: Settings,
+    pixels: u64,
+    merge_every: Duration,
+    merged_at: Option<Instant>,
+    saved_at: Instant,
+    /// Time spent merging (for the log line at the end).
+    merge_time: Duration,
+}
+
+enum End {
+    Completed,
+    Canceled,
+    Failed(JobFailure),
+}
+
+/// Follows the farm's running jobs until the server stops.
+pub async fn run(state: AppState) {
+    let Some(pool) = state.store.pg().cloned() else {
+        return;
+    };
+    let farm = Farm::new(pool);
+    let mut jobs: HashMap<Uuid, Tracked> = HashMap::new();
+    let mut stop = state.shutdown_signal();
+    let mut wait = Duration::from_millis(100);
+    let mut away = false;
+    while !*stop.borrow() {
+        match tick(&state, &farm, &mut jobs).await {
+            Ok(()) => {
+                if std::mem::take(&mut away) {
+                    tracing::info!("the database is back; following the farm's jobs again");
+                }
+                wait = Duration::from_millis(100);
+                tokio::select! {
+                    _ = tokio::time::sleep(Duration::from_millis(100)) => {}
+                    _ = super::stopped(&mut stop) => {}
+                }
+            }
+            Err(e) => {
+                if !away {
+                    tracing::warn!(
+                        error = format!("{e:#}"),
+                        "cannot follow the farm's jobs; retrying with backoff"
+                    );
+                }
+                away = true;
+                tokio::select! {
+                    _ = tokio::time::sleep(wait) => {}
+                    _ = super::stopped(&mut stop) => {}
+                }
+                wait = (wait * 2).min(Duration::from_secs(5));
+            }
+        }
+    }
+}
+
+async fn tick(
+    state: &AppState,
+    farm: &Farm,
+    jobs: &mut HashMap<Uuid, Tracked>,
+) -> anyhow::Result<()> {
+    let running = farm.running().await?;
+    let ids: HashSet<Uuid> = running.iter().filter_map(|r| r.id.parse().ok()).collect();
+    jobs.retain(|id, _| ids.contains(id));
+    for r in running {
+        let Ok(id) = r.id.parse::<Uuid>() else {
+            continue;
+        };
+        // Ended here, its record not written yet: the retry has it.
+        if state
+            .live(id)
+            .is_some_and(|l| l.state.borrow().status.is_terminal())
+        {
+            continue;
+        }
+        if !jobs.contains_key(&id) {
+            let t = track(state, farm, id, r.started_at).await?;
+            jobs.insert(id, t);
+        }
+        let Some(t) = jobs.get_mut(&id) else {
+            continue;
+        };
+        if let Ok(w) = serde_json::from_str::<Vec<String>>(&r.warnings) {
+            if t.live.state.borrow().warnings != w {
+                t.live.state.send_modify(|v| v.warnings = w);
+            }
+        }
+        let seconds = (r.now - r.started_at.unwrap_or(r.now)).max(0) as f64 / 1000.0;
+        let time_spent = r
+            .time_limit_ms
+            .zip(r.started_at)
+            .is_some_and(|(l, s)| r.now >= s + l);
+        let mut end = if let Some(f) = &r.failure {
+            Some(End::Failed(serde_json::from_str(f).unwrap_or(JobFailure {
+                code: "internal".into(),
+                message: f.clone(),
+            })))
+        } else if r.cancel_requested {
+            Some(End::Canceled)
+        } else {
+            None
+        };
+        if time_spent && end.is_none() {
+            // Batches no one will render now (let go of, or their worker
+            // died) are dropped; the job ends when none is in flight.
+            farm.abandon_stale(id).await?;
+            if farm.in_flight(id).await? == 0 {
+                end = Some(End::Completed);
+            }
+        }
+        let due = end.is_some() || t.merged_at.is_none_or(|m| m.elapsed() >= t.merge_every);
+        if due {
+            let t0 = Instant::now();
+            let merged = farm.merge(id, &mut t.film, &mut t.totals).await?;
+            t.merged_at = Some(Instant::now());
+            if merged > 0 {
+                t.merge_time += t0.elapsed();
+                publish(state, t, seconds).await;
+            }
+        }
+        let target = r.spp_target.or(t.settings.target_spp().map(i64::from));
+        if end.is_none() && target.is_some_and(|n| t.totals.samples >= n) {
+            end = Some(End::Completed);
+        }
+        if t.saved_at.elapsed() >= Duration::from_secs(1) {
+            t.saved_at = Instant::now();
+            let v = t.live.state.borrow().clone();
+            if let Err(e) = state
+                .store
+                .update_progress(id, &v.progress, v.error_estimate, &v.warnings, v.frames)
+                .await
+            {
+                tracing::warn!(%id, error = format!("{e:#}"), "cannot save progress");
+            }
+        }
+        if let Some(end) = end {
+            if let Some(t) = jobs.remove(&id) {
+                finish(state, t, end, seconds).await;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Starts following a running job: its live entry shows it running, its
+/// merged film so far comes from `results`.
+async fn track(
+    state: &AppState,
+    farm: &Farm,
+    id: Uuid,
+    started_at: Option<i64>,
+) -> anyhow::Result<Tracked> {
+    let live = state.live_or_load(id).await?;
+    let fresh = live.state.borrow().status == Status::Queued;
+    if fresh {
+        live.state.send_modify(|v| {
+            v.status = Status::Running;
+            v.started_at = started_at.map(rfc3339);
+            v.attempts += 1;
+            v.frames = 0;
+        });
+        let series = worker::empty_series(&live.state.borrow());
+        *live.series.lock().unwrap_or_else(|e| e.into_inner()) = series;
+        tracing::info!(%id, "job started on the farm");
+    }
+    let view = live.state.borrow().clone();
+    let [w, h] = view.resolution;
+    let mut film = Box::new(Film::new(w, h));
+    let mut totals = Totals::default();
+    if let Some((t, sums)) = farm.result(id).await? {
+        add_sums(&mut film, &sums)?;
+        film.set_spp(t.samples.clamp(0, u32::MAX as i64) as u32);
+        totals = t;
+        tracing::info!(%id, samples = totals.samples, "job picked up where it was");
+    }
+    let mut observer = Box::new(JobObserver::new(state, &live, &view.settings));
+    if let Some(spec) = &view.reference {
+        let ref_status = match spec.depends_on() {
+            Some(r) => state.store.status(r).await?,
+            None => None,
+        };
+        match reference::load(&state.store, spec, ref_status).await {
+            Ok(img) if (img.width, img.height) == (w, h) => observer.set_reference(Some(img)),
+            Ok(img) => {
+                let message = format!(
+                    "the reference is {}×{} but the render is {w}×{h}",
+                    img.width, img.height
+                );
+                fail(farm, id, "reference_unavailable", message).await?;
+            }
+            Err(message) => fail(farm, id, "reference_unavailable", message).await?,
+        }
+    }
+    let film_bytes = w as f64 * h as f64 * super::PIXEL_BYTES as f64;
+    let merge_every = state
+        .config
+        .frame_interval
+        .max(Duration::from_secs_f64(film_bytes / MERGE_BYTES_PER_S));
+    Ok(Tracked {
+        live,
+        film,
+        totals,
+        observer,
+        settings: view.settings,
+        pixels: w as u64 * h as u64,
+        merge_every,
+        merged_at: None,
+        saved_at: Instant::now(),
+        merge_time: Duration::ZERO,
+    })
+}
+
+async fn fail(farm: &Farm, id: Uuid, code: &str, message: String) -> anyhow::Result<()> {
+    let failure = JobFailure {
+        code: code.into(),
+        message,
+    };
+    farm.fail_job(id, &failure).await
+}
+
+/// The merged film as the render loop's progress.
+fn progress_of(t: &Tracked, seconds: f64) -> Progress {
+    let paths = t.totals.samples.max(0) as u64 * t.pixels;
+    Progress {
+        spp: t.totals.samples.clamp(0, u32::MAX as i64) as u32,
+        spp_target: t.settings.target_spp(),
+        passes: t.totals.batches.clamp(0, u32::MAX as i64) as u32,
+        seconds,
+        samples_per_s: paths as f64 / seconds.max(1e-9),
+        paths,
+        rays: t.totals.rays.max(0) as u64,
+        shadow_rays: t.totals.shadow_rays.max(0) as u64,
+        nan_samples: t.totals.nan.max(0) as u64,
+    }
+}
+
+/// Feeds the merged film to the job's observer (snapshot, frame, series),
+/// off the async threads.
+async fn publish(state: &AppState, t: &mut Tracked, seconds: f64) {
+    let p = progress_of(t, seconds);
+    let film = std::mem::replace(&mut t.film, Box::new(Film::new(1, 1)));
+    let observer = std::mem::replace(
+        &mut t.observer,
+        Box::new(JobObserver::new(state, &t.live, &t.settings)),
+    );
+    let pool = state.pool.clone();
+    let back = tokio::task::spawn_blocking(move || {
+        let (film, mut observer) = (film, observer);
+        pool.install(|| crate::render::Observer::on_pass(&mut *observer, &p, &film));
+        (film, observer)
+    })
+    .await;
+    match back {
+        Ok((film, observer)) => {
+            t.film = film;
+            t.observer = observer;
+        }
+        Err(e) => tracing::error!(id = %t.live.id, error = %e, "cannot publish a frame"),
+    }
+}
+
+async fn finish(state: &AppState, t: Tracked, end: End, seconds: f64) {
+    let id = t.live.id;
+    let progress = progress_of(&t, seconds);
+    tracing::info!(
+        %id,
+        samples = t.totals.samples,
+        batches = t.totals.batches,
+        reclaimed = t.totals.reclaims,
+        render_s = t.totals.render_ms as f64 / 1000.0,
+        merge_s = t.merge_time.as_secs_f64(),
+        "farm job ends"
+    );
+    let ran = match end {
+        End::Failed(f) => Ran::Failed(f),
+        End::Canceled | End::Completed => {
+            let cancelled = matches!(end, End::Canceled);
+            if cancelled {
+                // A cancel asked for, not a stop of this server.
+                t.live.cancel.store(true, Ordering::Relaxed);
+            }
+            Ran::Done {
+                film: t.film,
+                progress,
+                cancelled,
+                observer: t.observer,
+            }
+        }
+    };
+    worker::finish_job(state, &t.live, ran).await;
+}
