@@ -9,6 +9,7 @@ mod cli;
 mod convergence;
 mod dashboard_browser;
 mod estimators;
+mod farm;
 mod gltf;
 mod hard_cases;
 mod materials;

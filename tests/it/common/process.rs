@@ -72,3 +72,40 @@ pub fn serve(mut cmd: Command) -> Serve {
         stdout,
     }
 }
+
+/// `radiant serve --database URL` on a free port, with a data folder of
+/// its own; `extra` flags after.
+pub fn serve_farm(url: &str, data_dir: &std::path::Path, extra: &[&str]) -> Serve {
+    let mut cmd = radiant();
+    cmd.args([
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--frame-interval-ms",
+        "50",
+        "--database",
+        url,
+        "--data-dir",
+    ])
+    .arg(data_dir)
+    .args(extra)
+    .stderr(Stdio::inherit());
+    serve(cmd)
+}
+
+/// `radiant worker --database URL --name NAME` with `extra` flags, started
+/// once it says so on stdout.
+pub fn worker(url: &str, name: &str, extra: &[&str]) -> Reap {
+    let mut child = radiant()
+        .args(["worker", "--database", url, "--name", name])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("radiant worker starts");
+    let mut out = BufReader::new(child.stdout.take().expect("piped stdout"));
+    let mut line = String::new();
+    out.read_line(&mut line).unwrap();
+    assert!(line.contains("started"), "unexpected first line {line:?}");
+    Reap(child)
+}

@@ -126,3 +126,37 @@ pub fn check_schema(spec: &Value, name: &str, instance: &Value) {
         "{name} does not match the spec: {errors:?}\n{instance}"
     );
 }
+
+/// A fresh, empty PostgreSQL database for one test, on the server given by
+/// `RADIANT_TEST_DATABASE_URL` (`.ci/run` starts a throwaway one): its URL
+/// and a pool on it. The farm's tests are `#[ignore]`d without one, and
+/// run by `cargo test -- --include-ignored`, where a missing URL fails them
+/// instead of passing them silently.
+pub async fn fresh_database(tag: &str) -> (String, sqlx::PgPool) {
+    let base = std::env::var("RADIANT_TEST_DATABASE_URL").expect(
+        "RADIANT_TEST_DATABASE_URL is not set: the farm's tests need a PostgreSQL (.ci/postgres starts one)",
+    );
+    let admin = sqlx::PgPool::connect(&base)
+        .await
+        .expect("connect to RADIANT_TEST_DATABASE_URL");
+    let name = format!("radiant_{tag}_{}", uuid::Uuid::new_v4().simple());
+    sqlx::query(&format!("CREATE DATABASE {name}"))
+        .execute(&admin)
+        .await
+        .unwrap();
+    admin.close().await;
+    // postgres://user@host:port/db?query -> .../name?query
+    let (head, query) = base
+        .split_once('?')
+        .map_or((base.as_str(), ""), |(h, q)| (h, q));
+    let cut = head
+        .rfind('/')
+        .filter(|i| *i > "postgres://".len())
+        .unwrap_or(head.len());
+    let mut url = format!("{}/{name}", &head[..cut]);
+    if !query.is_empty() {
+        url = format!("{url}?{query}");
+    }
+    let pool = sqlx::PgPool::connect(&url).await.unwrap();
+    (url, pool)
+}
