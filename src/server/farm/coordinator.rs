@@ -26,6 +26,7 @@ use crate::server::model::{rfc3339, JobFailure, Status};
 use crate::server::reference;
 use crate::server::worker::{self, JobObserver, Live, Ran};
 use crate::server::AppState;
+use std::collections::hash_map::Entry;
 use std::collections::{HashMap, HashSet};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -115,12 +116,9 @@ async fn tick(
         {
             continue;
         }
-        if !jobs.contains_key(&id) {
-            let t = track(state, farm, id, r.started_at).await?;
-            jobs.insert(id, t);
-        }
-        let Some(t) = jobs.get_mut(&id) else {
-            continue;
+        let t = match jobs.entry(id) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => e.insert(track(state, farm, id, r.started_at).await?),
         };
         if let Ok(w) = serde_json::from_str::<Vec<String>>(&r.warnings) {
             if t.live.state.borrow().warnings != w {
