@@ -158,6 +158,12 @@ CREATE TABLE IF NOT EXISTS results (
     reclaims    BIGINT NOT NULL DEFAULT 0,
     sums        BYTEA NOT NULL
 );
+-- Film sums are f64 noise to a compressor and images are compressed
+-- already: stored out of line as they are, not run through pglz (which
+-- cost more than the rest of a batch's write-back and merge together).
+ALTER TABLE batches ALTER COLUMN sums SET STORAGE EXTERNAL;
+ALTER TABLE results ALTER COLUMN sums SET STORAGE EXTERNAL;
+ALTER TABLE files ALTER COLUMN bytes SET STORAGE EXTERNAL;
 CREATE OR REPLACE FUNCTION radiant_now_ms() RETURNS BIGINT
     LANGUAGE sql VOLATILE AS $$ SELECT (extract(epoch FROM clock_timestamp()) * 1000)::BIGINT $$;
 "#;
