@@ -147,9 +147,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                         lights.pdf(env, prev_p, ray.d, Vec3::ZERO, Vec3::ZERO)
                     })
                 };
-                if let super::light::Light::Environment { radiance } = &lights.list[env as usize] {
-                    l += beta * *radiance * w;
-                }
+                l += beta * lights.environment_radiance(ray.d) * w;
             }
             break;
         };

@@ -1,12 +1,16 @@
 //! Light sources and next-event estimation: area emitters (any shape with
-//! `emission`), point lights and a constant environment.
+//! `emission`), point lights, and an environment: constant, or an HDR map
+//! ([`super::envmap`]).
 //!
 //! A light is chosen with probability proportional to its power, then a
 //! point on it: uniformly by area for triangles and disks, uniformly in the
 //! cone of directions it subtends for spheres seen from outside (by area from
-//! inside). [`Lights::pdf`] returns the same density for a direction that
-//! BSDF sampling found, so the two can be combined by MIS.
+//! inside); a direction by the map's luminance × solid angle for an
+//! environment map. [`Lights::pdf`] returns the same density for a direction
+//! that BSDF sampling found, so the two can be combined by MIS, and
+//! [`Lights::environment_radiance`] the radiance of a ray that escapes.
 
+use super::envmap::MapLight;
 use super::geometry::{affine_error, barycentric_error, gamma, luminance, spawn_origin, Ray};
 use super::shape::{Disk, Sphere};
 use super::warp;
@@ -44,6 +48,8 @@ pub enum Light {
     Point { p: Vec3, intensity: Vec3 },
     /// Constant radiance from every direction that escapes the scene.
     Environment { radiance: Vec3 },
+    /// Radiance from an HDR map, by the direction a ray escapes in.
+    EnvironmentMap(MapLight),
 }
 
 /// A sampled light contribution at a reference point.
@@ -93,7 +99,7 @@ impl Lights {
         }
         let environment = list
             .iter()
-            .position(|l| matches!(l, Light::Environment { .. }))
+            .position(|l| matches!(l, Light::Environment { .. } | Light::EnvironmentMap(_)))
             .map(|i| i as u32);
         Lights {
             list,
@@ -132,6 +138,18 @@ impl Lights {
         Some(s)
     }
 
+    /// The radiance of the environment along direction `dir` (a ray that
+    /// escaped the scene): zero without an environment. The one lookup for
+    /// escaped rays, the same that light sampling uses.
+    #[inline]
+    pub fn environment_radiance(&self, dir: Vec3) -> Vec3 {
+        match self.environment.map(|i| &self.list[i as usize]) {
+            Some(Light::Environment { radiance }) => *radiance,
+            Some(Light::EnvironmentMap(map)) => map.radiance(dir),
+            _ => Vec3::ZERO,
+        }
+    }
+
     /// The pdf `sample` would give to direction `wi` from `p` reaching light
     /// `i` at point `y` with surface normal `ny` (ignored for the
     /// environment).
@@ -148,6 +166,10 @@ impl Light {
             Light::Point { intensity, .. } => 4.0 * PI * luminance(*intensity),
             Light::Environment { radiance } => {
                 PI * PI * scene_radius * scene_radius * luminance(*radiance)
+            }
+            // The same, for the map's mean radiance over the sphere.
+            Light::EnvironmentMap(map) => {
+                PI * PI * scene_radius * scene_radius * luminance(map.mean_radiance())
             }
         }
     }
@@ -176,6 +198,17 @@ impl Light {
                     wi,
                     li: *radiance,
                     pdf: warp::INV_4PI,
+                    delta: false,
+                    target: None,
+                    prim: None,
+                })
+            }
+            Light::EnvironmentMap(map) => {
+                let (wi, li, pdf) = map.sample(u)?;
+                Some(LightSample {
+                    wi,
+                    li,
+                    pdf,
                     delta: false,
                     target: None,
                     prim: None,
@@ -224,6 +257,7 @@ impl Light {
         match self {
             Light::Point { .. } => 0.0,
             Light::Environment { .. } => warp::INV_4PI,
+            Light::EnvironmentMap(map) => map.pdf(wi),
             Light::Area { emitter, .. } => {
                 if let Emitter::Sphere { sphere: s, .. } = emitter {
                     if let Some(one_minus_cos) = sphere_cone(s, p) {

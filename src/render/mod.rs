@@ -7,6 +7,7 @@
 
 pub mod accel;
 pub mod camera;
+pub mod envmap;
 pub mod film;
 pub mod geometry;
 pub mod integrator;
