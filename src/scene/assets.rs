@@ -1,5 +1,5 @@
-//! Files a scene refers to (glTF models, their buffers and images), found
-//! only inside one folder: the scene file's folder for the CLI, the asset
+//! Files a scene refers to (glTF models, their buffers and images,
+//! environment maps), found only inside one folder: the scene file's folder for the CLI, the asset
 //! folder for the server.
 //!
 //! A reference is a relative path with `/` between its parts. Absolute
@@ -8,6 +8,7 @@
 //! canonical path must still be inside the canonical folder, so a symbolic
 //! link cannot lead out either.
 
+use crate::render::envmap::{EnvMap, Format};
 use std::path::{Path, PathBuf};
 
 /// Why a reference was refused or could not be read; the message names the
@@ -174,6 +175,139 @@ impl AssetRoot {
         std::fs::read(&p)
             .map_err(|e| AssetError(format!("{rel:?} cannot be read: {}", io_reason(&e))))
     }
+}
+
+/// What identifies the contents of a file a reference names, without
+/// reading it: the bundled file's name, or the canonical path with its size,
+/// modification time and (on Unix) inode. An upload replaces a file by a
+/// rename, so a new upload is a new key.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum FileKey {
+    Bundled(String),
+    Disk {
+        path: PathBuf,
+        len: u64,
+        modified: Option<std::time::SystemTime>,
+        inode: u64,
+    },
+}
+
+impl AssetRoot {
+    /// The key of the file `rel` names (checked as [`AssetRoot::resolve`]
+    /// checks it).
+    pub fn key(&self, rel: &str) -> Result<FileKey, AssetError> {
+        if self.root.is_none() {
+            return Ok(FileKey::Bundled(check_relative(rel)?.join("/")));
+        }
+        let path = self.resolve(rel)?;
+        let meta = std::fs::metadata(&path)
+            .map_err(|e| AssetError(format!("{rel:?} cannot be read: {}", io_reason(&e))))?;
+        #[cfg(unix)]
+        let inode = std::os::unix::fs::MetadataExt::ino(&meta);
+        #[cfg(not(unix))]
+        let inode = 0;
+        Ok(FileKey::Disk {
+            path,
+            len: meta.len(),
+            modified: meta.modified().ok(),
+            inode,
+        })
+    }
+}
+
+/// The largest environment map file read, in bytes.
+pub const MAX_MAP_BYTES: u64 = 1 << 30;
+
+/// Environment maps by file: every scene that names the same file (the
+/// same contents, by [`FileKey`]) shares one decoded map and its
+/// distribution. Entries are weak, so a map lives as long as a scene
+/// holds it, and the few most recently used are also held strongly, so the
+/// check of a job at submission and its build, or one job after another,
+/// decode it once.
+struct MapCache {
+    maps: std::collections::HashMap<FileKey, std::sync::Weak<EnvMap>>,
+    recent: std::collections::VecDeque<std::sync::Arc<EnvMap>>,
+}
+
+/// How many maps [`MapCache`] keeps alive without a scene holding them.
+const RECENT_MAPS: usize = 2;
+
+fn map_cache() -> &'static std::sync::Mutex<MapCache> {
+    static CACHE: std::sync::OnceLock<std::sync::Mutex<MapCache>> = std::sync::OnceLock::new();
+    CACHE.get_or_init(|| {
+        std::sync::Mutex::new(MapCache {
+            maps: Default::default(),
+            recent: Default::default(),
+        })
+    })
+}
+
+/// Why an environment map could not be had: the message, and whether it
+/// was over a size limit.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MapLoadError {
+    pub message: String,
+    pub too_large: bool,
+}
+
+/// The environment map file `rel` names under `root`, decoded (or shared
+/// from the cache).
+pub fn environment_map(
+    root: &AssetRoot,
+    rel: &str,
+) -> Result<std::sync::Arc<EnvMap>, MapLoadError> {
+    let fail = |e: AssetError| MapLoadError {
+        message: e.0,
+        too_large: false,
+    };
+    let Some(format) = Format::of_name(rel) else {
+        return Err(MapLoadError {
+            message: format!("{rel:?} is not an .exr or .hdr file"),
+            too_large: false,
+        });
+    };
+    let key = root.key(rel).map_err(fail)?;
+    if let FileKey::Disk { len, .. } = &key {
+        if *len > MAX_MAP_BYTES {
+            return Err(MapLoadError {
+                message: format!("{rel:?} is {len} bytes, over the limit of {MAX_MAP_BYTES}"),
+                too_large: true,
+            });
+        }
+    }
+    let lock = || map_cache().lock().unwrap_or_else(|e| e.into_inner());
+    {
+        let mut cache = lock();
+        if let Some(map) = cache.maps.get(&key).and_then(std::sync::Weak::upgrade) {
+            remember(&mut cache, &map);
+            return Ok(map);
+        }
+    }
+    // Decoded outside the lock: another file's jobs need not wait.
+    let bytes = root.read(rel, MAX_MAP_BYTES).map_err(fail)?;
+    let map = EnvMap::decode(&bytes, format).map_err(|e| MapLoadError {
+        message: format!("{rel:?}: {}", e.message),
+        too_large: e.too_large,
+    })?;
+    let map = std::sync::Arc::new(map);
+    let mut cache = lock();
+    // Whoever decoded it first wins, so that both share one.
+    let map = match cache.maps.get(&key).and_then(std::sync::Weak::upgrade) {
+        Some(first) => first,
+        None => {
+            cache.maps.retain(|_, w| w.strong_count() > 0);
+            cache.maps.insert(key, std::sync::Arc::downgrade(&map));
+            map
+        }
+    };
+    remember(&mut cache, &map);
+    Ok(map)
+}
+
+fn remember(cache: &mut MapCache, map: &std::sync::Arc<EnvMap>) {
+    cache.recent.retain(|m| !std::sync::Arc::ptr_eq(m, map));
+    cache.recent.push_front(map.clone());
+    cache.recent.truncate(RECENT_MAPS);
 }
 
 fn io_reason(e: &std::io::Error) -> String {

@@ -8,6 +8,7 @@ use super::desc::*;
 use super::SceneError;
 use crate::render::accel::{Accel, Prim};
 use crate::render::camera::{Camera, Projection};
+use crate::render::envmap::MapLight;
 use crate::render::light::{Emitter, Light, Lights};
 use crate::render::material::{Fresnel, Material, ALPHA_MIN};
 use crate::render::scene::{Scene, Shape, TriInfo};
@@ -355,6 +356,52 @@ pub fn check_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneEr
     if desc.camera.is_none() {
         gltf_camera_of(camera, desc.resolution())?;
     }
+    check_environment_files(desc, limits)
+}
+
+/// The light of an `environment`: constant, or its map read from the
+/// scene's files (shared with every scene that uses the same file).
+fn environment_light(
+    env: &EnvironmentDesc,
+    path: &str,
+    limits: &BuildLimits,
+) -> Result<Light, SceneError> {
+    let Some(file) = &env.file else {
+        return Ok(Light::Environment {
+            radiance: rgb(env.radiance),
+        });
+    };
+    let fp = format!("{path}/file");
+    let Some(root) = &limits.asset_root else {
+        return Err(SceneError::unsupported(
+            fp,
+            "environment maps need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
+        ));
+    };
+    let map = super::assets::environment_map(root, file).map_err(|e| {
+        if e.too_large {
+            SceneError::too_large(&fp, e.message)
+        } else {
+            SceneError::invalid(&fp, e.message)
+        }
+    })?;
+    let r = env.rotation(path)?;
+    Ok(Light::EnvironmentMap(MapLight::new(
+        map,
+        env.scale.unwrap_or(1.0) as f32,
+        r.as_mat3(),
+    )))
+}
+
+/// Reads the environment maps the scene names, as [`build`] would (and
+/// keeps them in the cache for it): a missing, refused, unreadable or
+/// oversized map is found here.
+fn check_environment_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneError> {
+    for (i, l) in desc.lights.iter().enumerate() {
+        if let LightDesc::Environment(env) = l {
+            environment_light(env, &format!("/lights/{i}"), limits)?;
+        }
+    }
     Ok(())
 }
 
@@ -529,7 +576,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         b.push_shape(material, emission, emitter);
     }
 
-    for l in &desc.lights {
+    for (i, l) in desc.lights.iter().enumerate() {
         b.lights.push(match l {
             LightDesc::Point(PointLightDesc {
                 position,
@@ -538,9 +585,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                 p: v3(DVec3::from_array(*position)),
                 intensity: rgb(Some(*intensity)),
             },
-            LightDesc::Environment(EnvironmentDesc { radiance }) => Light::Environment {
-                radiance: rgb(Some(*radiance)),
-            },
+            LightDesc::Environment(env) => environment_light(env, &format!("/lights/{i}"), limits)?,
         });
     }
 

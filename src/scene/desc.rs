@@ -2,7 +2,7 @@
 
 use super::transform::parse_transform;
 use super::SceneError;
-use glam::{DMat4, DVec3};
+use glam::{DMat3, DMat4, DVec3};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -272,11 +272,112 @@ pub struct PointLightDesc {
     pub intensity: Color,
 }
 
-/// Constant radiance from every direction that escapes the scene.
+/// The light of every direction that escapes the scene: a constant
+/// `radiance`, or an equirectangular HDR map (`file`, .exr or .hdr, +Y up;
+/// see [`crate::render::envmap`] for the mapping) times `scale`, turned by
+/// `transform` (a rotation).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvironmentDesc {
-    pub radiance: Color,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radiance: Option<Color>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transform: Option<serde_json::Value>,
+}
+
+impl EnvironmentDesc {
+    /// The map's rotation from its frame to the world (identity when
+    /// absent); `path` is the light's JSON pointer. Anything but a rotation
+    /// — a scale, a shear, a mirror, a translation — is refused.
+    pub fn rotation(&self, path: &str) -> Result<DMat3, SceneError> {
+        let Some(v) = &self.transform else {
+            return Ok(DMat3::IDENTITY);
+        };
+        let tp = format!("{path}/transform");
+        let m = parse_transform(v, &tp)?;
+        let not = |why: &str| {
+            SceneError::invalid(
+                &tp,
+                format!("an environment map's transform must be a rotation: {why}"),
+            )
+        };
+        if m.w_axis.truncate() != DVec3::ZERO {
+            return Err(not(
+                "it has a translation (the map is at infinity: only its orientation counts)",
+            ));
+        }
+        let r = DMat3::from_mat4(m);
+        let gram = r.transpose() * r;
+        let off = (gram - DMat3::IDENTITY)
+            .to_cols_array()
+            .iter()
+            .fold(0.0f64, |a, x| a.max(x.abs()));
+        if off > 1e-5 {
+            return Err(not("it scales or shears"));
+        }
+        if r.determinant() < 0.0 {
+            return Err(not("it mirrors"));
+        }
+        // Orthonormalize what the JSON's digits left slightly off.
+        let x = r.x_axis.normalize();
+        let y = (r.y_axis - x * x.dot(r.y_axis)).normalize();
+        Ok(DMat3::from_cols(x, y, x.cross(y)))
+    }
+}
+
+fn validate_environment(env: &EnvironmentDesc, path: &str) -> Result<(), SceneError> {
+    match (&env.radiance, &env.file) {
+        (Some(_), Some(_)) => {
+            return Err(SceneError::invalid(
+                format!("{path}/file"),
+                "give radiance (a constant sky) or file (a map), not both",
+            ))
+        }
+        (None, None) => {
+            return Err(SceneError::invalid(
+                path,
+                "an environment needs radiance (a constant sky) or file (an .exr or .hdr map)",
+            ))
+        }
+        (Some(radiance), None) => {
+            color(*radiance, &format!("{path}/radiance"), "radiance")?;
+            for (key, given) in [
+                ("scale", env.scale.is_some()),
+                ("transform", env.transform.is_some()),
+            ] {
+                if given {
+                    return Err(SceneError::invalid(
+                        format!("{path}/{key}"),
+                        format!("{key} applies to a map (file); a constant radiance takes none"),
+                    ));
+                }
+            }
+        }
+        (None, Some(file)) => {
+            let fp = format!("{path}/file");
+            super::assets::check_relative(file).map_err(|e| SceneError::invalid(&fp, e.0))?;
+            if crate::render::envmap::Format::of_name(file).is_none() {
+                return Err(SceneError::invalid(
+                    fp,
+                    format!("{file:?} is not an .exr or .hdr file"),
+                ));
+            }
+            if let Some(s) = env.scale {
+                if !(s.is_finite() && s >= 0.0) {
+                    return Err(SceneError::invalid(
+                        format!("{path}/scale"),
+                        format!("scale must be a finite number ≥ 0, got {s}"),
+                    ));
+                }
+            }
+            env.rotation(path)?;
+        }
+    }
+    Ok(())
 }
 
 fn finite3(v: [f64; 3], path: &str) -> Result<DVec3, SceneError> {
@@ -511,8 +612,8 @@ impl SceneDesc {
                     finite3(*position, &format!("{path}/position"))?;
                     color(*intensity, &format!("{path}/intensity"), "intensity")?;
                 }
-                LightDesc::Environment(EnvironmentDesc { radiance }) => {
-                    color(*radiance, &format!("{path}/radiance"), "radiance")?;
+                LightDesc::Environment(env) => {
+                    validate_environment(env, &path)?;
                     envs += 1;
                     if envs > 1 {
                         return Err(SceneError::invalid(
