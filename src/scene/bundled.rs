@@ -11,6 +11,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("furnace", include_str!("../../scenes/furnace.json")),
     ("materials", include_str!("../../scenes/materials.json")),
     ("showcase", include_str!("../../scenes/showcase.json")),
+    (
+        "showcase-sky",
+        include_str!("../../scenes/showcase-sky.json"),
+    ),
     ("small-light", include_str!("../../scenes/small-light.json")),
     ("spheres", include_str!("../../scenes/spheres.json")),
 ];
@@ -25,6 +29,10 @@ pub const BUNDLED_ASSETS: &[(&str, &[u8])] = &[
     (
         "models/showcase.glb",
         include_bytes!("../../scenes/models/showcase.glb"),
+    ),
+    (
+        "models/sky.exr",
+        include_bytes!("../../scenes/models/sky.exr"),
     ),
 ];
 
