@@ -7,6 +7,7 @@ mod common;
 mod agreement;
 mod convergence;
 mod dashboard_browser;
+mod envmap;
 mod estimators;
 mod gltf;
 mod hard_cases;
