@@ -806,13 +806,70 @@ components:
         A scene, JSON version 1 (see the contract); validated by the server.
         `camera` may be left out when a `gltf` shape's file has a camera:
         the first one found is used, at the settings' (or default)
-        resolution. `gltf` files are read from the asset folder (see
-        `PUT /v1/assets/{path}`).
+        resolution. `gltf` files and environment maps are read from the
+        asset folder (see `PUT /v1/assets/{path}`).
       properties:
         camera: {type: object}
         materials: {type: object}
         shapes: {type: array, items: {type: object}}
-        lights: {type: array, items: {type: object}}
+        lights: {type: array, items: {$ref: '#/components/schemas/Light'}}
+    Color:
+      description: Linear RGB, or one number for grey; finite and ≥ 0.
+      oneOf:
+        - {type: number, minimum: 0}
+        - {type: array, items: {type: number, minimum: 0}, minItems: 3, maxItems: 3}
+    Light:
+      description: A light of `lights`; area lights are shapes with `emission`.
+      oneOf:
+        - $ref: '#/components/schemas/PointLight'
+        - $ref: '#/components/schemas/EnvironmentLight'
+        - $ref: '#/components/schemas/EnvironmentMapLight'
+    PointLight:
+      type: object
+      additionalProperties: false
+      required: [type, position, intensity]
+      properties:
+        type: {const: point}
+        position: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+        intensity: {$ref: '#/components/schemas/Color', description: 'W/sr.'}
+    EnvironmentLight:
+      type: object
+      description: Constant radiance from every direction that escapes the scene. At most one environment per scene.
+      additionalProperties: false
+      required: [type, radiance]
+      properties:
+        type: {const: environment}
+        radiance: {$ref: '#/components/schemas/Color'}
+    EnvironmentMapLight:
+      type: object
+      description: |
+        An equirectangular (latitude–longitude) HDR map of the light from
+        every direction that escapes the scene, +Y up: the image's top row
+        looks straight up, its left edge (u = 0) along −Z, u = ¼ along
+        +X, u = ½ along +Z (Mitsuba 3's `envmap` convention); each texel's
+        radiance is constant over it. Sampled by luminance × solid angle
+        under `light` and `mis`. `radiance` and `file` are exclusive; at
+        most one environment per scene. A missing, unreadable or oversized
+        map (over 16384 × 8192 texels) is a 422 at submission, with the
+        pointer of `file`.
+      additionalProperties: false
+      required: [type, file]
+      properties:
+        type: {const: environment}
+        file:
+          type: string
+          description: |
+            An `.exr` (half or float) or Radiance `.hdr` file of linear RGB,
+            relative to the asset folder (bundled scenes: their bundled
+            files, e.g. `models/sky.exr`); never outside it.
+          examples: [models/sky.exr]
+        scale: {type: number, minimum: 0, default: 1, description: 'Multiplies the map.'}
+        transform:
+          type: array
+          description: |
+            A rotation from the map's frame to the world, as for shapes: 16
+            numbers (row-major 4×4) or a list of `rotate` steps. A scale, a
+            shear, a mirror or a translation is refused.
     JobRequest:
       type: object
       additionalProperties: false
