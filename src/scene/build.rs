@@ -8,13 +8,14 @@ use super::desc::*;
 use super::SceneError;
 use crate::render::accel::{Accel, Prim};
 use crate::render::camera::{Camera, Projection};
-use crate::render::envmap::MapLight;
+use crate::render::envmap::{EnvMap, MapLight};
 use crate::render::light::{Emitter, Light, Lights};
-use crate::render::material::{Fresnel, Material, ALPHA_MIN};
+use crate::render::material::{Bsdf, Fresnel, Material, ALPHA_MIN};
 use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
 use crate::render::texture::Texture;
 use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3};
+use std::sync::Arc;
 
 /// Limits on what a scene may ask for, and where its files may be.
 #[derive(Clone, Debug)]
@@ -50,19 +51,6 @@ impl BuildLimits {
             ..BuildLimits::default()
         }
     }
-
-    /// These limits for the scene a request names: a bundled scene (by
-    /// name) reads the bundled files, any other the asset folder.
-    pub fn for_scene(&self, scene: &serde_json::Value) -> Self {
-        if scene.is_string() {
-            BuildLimits {
-                asset_root: Some(AssetRoot::bundled()),
-                ..self.clone()
-            }
-        } else {
-            self.clone()
-        }
-    }
 }
 
 fn v3(v: DVec3) -> Vec3 {
@@ -79,7 +67,6 @@ struct Builder {
     normals: Vec<Vec3>,
     uvs: Vec<Vec2>,
     materials: Vec<Material>,
-    albedo_maps: Vec<Option<u32>>,
     textures: Vec<Texture>,
     spheres: Vec<Sphere>,
     sphere_shape: Vec<u32>,
@@ -195,9 +182,10 @@ impl Builder {
             }
             let textured = material.is_none() && gm.base_color_texture.is_some();
             let mat = material.unwrap_or_else(|| {
-                self.materials.push(super::gltf::material(gm));
-                self.albedo_maps
-                    .push(gm.base_color_texture.map(|t| tex_base + t as u32));
+                self.materials.push(Material {
+                    bsdf: super::gltf::bsdf(gm),
+                    texture: gm.base_color_texture.map(|t| tex_base + t as u32),
+                });
                 self.materials.len() as u32 - 1
             });
             let shape = self.shapes.len() as u32;
@@ -287,14 +275,12 @@ fn v3a(c: [f64; 3]) -> Vec3 {
     DVec3::from_array(c).as_vec3()
 }
 
-/// The render material of a validated description.
-fn material(m: &MaterialDesc) -> Material {
+/// The BSDF of a validated material description.
+fn bsdf(m: &MaterialDesc) -> Bsdf {
     // α = roughness², kept at least ALPHA_MIN where the lobe is rough.
     let alpha = |r: f64| ((r * r) as f32).max(ALPHA_MIN);
     match m {
-        MaterialDesc::Diffuse(DiffuseDesc { albedo }) => Material::Diffuse {
-            albedo: rgb(Some(*albedo)),
-        },
+        MaterialDesc::Diffuse(DiffuseDesc { albedo }) => Bsdf::lambert(rgb(Some(*albedo))),
         MaterialDesc::Conductor(c) => {
             let fresnel = match (c.specular, c.eta, c.k, c.metal) {
                 (_, Some(eta), Some(k), _) => Fresnel::Complex {
@@ -311,80 +297,131 @@ fn material(m: &MaterialDesc) -> Material {
                 (Some(s), ..) => Fresnel::Schlick(rgb(Some(s))),
                 _ => Fresnel::Schlick(Vec3::ONE),
             };
-            Material::Conductor {
-                fresnel,
-                alpha: if c.roughness == 0.0 {
-                    0.0
-                } else {
-                    alpha(c.roughness)
-                },
-                two_sided: c.two_sided,
-            }
+            // Roughness 0 is the perfect mirror.
+            let a = if c.roughness == 0.0 {
+                0.0
+            } else {
+                alpha(c.roughness)
+            };
+            Bsdf::conductor(fresnel, a, c.two_sided)
         }
-        MaterialDesc::Dielectric(d) => Material::Dielectric { eta: d.ior as f32 },
-        MaterialDesc::Principled(p) => Material::Principled {
-            base_color: rgb(Some(p.base_color)),
-            metallic: p.metallic as f32,
-            alpha: alpha(p.roughness),
-            two_sided: p.two_sided,
-        },
+        MaterialDesc::Dielectric(d) => Bsdf::dielectric(d.ior as f32),
+        MaterialDesc::Principled(p) => Bsdf::principled(
+            rgb(Some(p.base_color)),
+            p.metallic as f32,
+            alpha(p.roughness),
+            p.two_sided,
+        ),
     }
 }
 
-/// Reads every file the scene names, as [`build`] would, without building:
-/// a missing or refused file, an unsupported extension, too many
-/// triangles or a missing camera are found here.
-pub fn check_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneError> {
+/// The files of a scene, imported once: what [`import_files`] read for
+/// each shape (glTF files; None for shapes that name no file) and for each
+/// light (environment maps, shared by `Arc`), which [`build_imported`] then
+/// builds from without reading them again.
+#[derive(Clone, Debug, Default)]
+pub struct Imports {
+    shapes: Vec<Option<super::gltf::Import>>,
+    maps: Vec<Option<Arc<EnvMap>>>,
+}
+
+/// Reads every file the scene names, as the build needs them: a missing or
+/// refused file, an unsupported extension, too many triangles or a missing
+/// camera are found here, before any building.
+pub fn import_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<Imports, SceneError> {
     let mut triangles = triangle_count(desc);
+    if triangles > limits.max_triangles {
+        return Err(SceneError::too_large(
+            "/shapes",
+            format!(
+                "the scene has {triangles} triangles, more than the limit of {}",
+                limits.max_triangles
+            ),
+        ));
+    }
     let mut camera = None;
+    let mut imports = Vec::with_capacity(desc.shapes.len());
     for (i, sd) in desc.shapes.iter().enumerate() {
-        if let ShapeDesc::Gltf(g) = sd {
-            let path = format!("/shapes/{i}");
-            let Some(root) = &limits.asset_root else {
-                return Err(SceneError::unsupported(
-                    format!("{path}/file"),
-                    "gltf shapes need a folder to read files from; this scene was given none",
-                ));
-            };
-            let m = sd.transform(&path)?;
-            let budget = limits.max_triangles.saturating_sub(triangles);
-            let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
-            triangles += imp.triangle_count();
-            camera = camera.or(imp.camera);
+        let ShapeDesc::Gltf(g) = sd else {
+            imports.push(None);
+            continue;
+        };
+        let path = format!("/shapes/{i}");
+        let Some(root) = &limits.asset_root else {
+            return Err(SceneError::unsupported(
+                format!("{path}/file"),
+                "gltf shapes need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
+            ));
+        };
+        let m = sd.transform(&path)?;
+        let budget = limits.max_triangles.saturating_sub(triangles);
+        let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
+        triangles += imp.triangle_count();
+        if camera.is_none() {
+            camera = imp.camera.clone();
         }
+        imports.push(Some(imp));
     }
     if desc.camera.is_none() {
         gltf_camera_of(camera, desc.resolution())?;
     }
-    check_environment_files(desc, limits)
+    let maps = import_maps(desc, limits)?;
+    Ok(Imports {
+        shapes: imports,
+        maps,
+    })
 }
 
-/// The light of an `environment`: constant, or its map read from the
-/// scene's files (shared with every scene that uses the same file).
+/// Reads the environment maps the scene names, one per light (None for
+/// lights that name no file): a missing, refused, unreadable or oversized
+/// map is found here. Scenes that name the same file share one decoded
+/// map ([`super::assets::environment_map`]).
+fn import_maps(
+    desc: &SceneDesc,
+    limits: &BuildLimits,
+) -> Result<Vec<Option<Arc<EnvMap>>>, SceneError> {
+    let mut maps = Vec::with_capacity(desc.lights.len());
+    for (i, l) in desc.lights.iter().enumerate() {
+        let LightDesc::Environment(EnvironmentDesc {
+            file: Some(file), ..
+        }) = l
+        else {
+            maps.push(None);
+            continue;
+        };
+        let fp = format!("/lights/{i}/file");
+        let Some(root) = &limits.asset_root else {
+            return Err(SceneError::unsupported(
+                fp,
+                "environment maps need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
+            ));
+        };
+        let map = super::assets::environment_map(root, file).map_err(|e| {
+            if e.too_large {
+                SceneError::too_large(&fp, e.message)
+            } else {
+                SceneError::invalid(&fp, e.message)
+            }
+        })?;
+        maps.push(Some(map));
+    }
+    Ok(maps)
+}
+
+/// The light of an `environment`: constant, or the map [`import_maps`]
+/// read for it, scaled and turned.
 fn environment_light(
     env: &EnvironmentDesc,
     path: &str,
-    limits: &BuildLimits,
+    map: Option<Arc<EnvMap>>,
 ) -> Result<Light, SceneError> {
-    let Some(file) = &env.file else {
+    if env.file.is_none() {
         return Ok(Light::Environment {
             radiance: rgb(env.radiance),
         });
-    };
-    let fp = format!("{path}/file");
-    let Some(root) = &limits.asset_root else {
-        return Err(SceneError::unsupported(
-            fp,
-            "environment maps need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
-        ));
-    };
-    let map = super::assets::environment_map(root, file).map_err(|e| {
-        if e.too_large {
-            SceneError::too_large(&fp, e.message)
-        } else {
-            SceneError::invalid(&fp, e.message)
-        }
-    })?;
+    }
+    let map = map
+        .ok_or_else(|| SceneError::invalid(format!("{path}/file"), "the file was not imported"))?;
     let r = env.rotation(path)?;
     Ok(Light::EnvironmentMap(MapLight::new(
         map,
@@ -393,29 +430,29 @@ fn environment_light(
     )))
 }
 
-/// Reads the environment maps the scene names, as [`build`] would (and
-/// keeps them in the cache for it): a missing, refused, unreadable or
-/// oversized map is found here.
-fn check_environment_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<(), SceneError> {
-    for (i, l) in desc.lights.iter().enumerate() {
-        if let LightDesc::Environment(env) = l {
-            environment_light(env, &format!("/lights/{i}"), limits)?;
-        }
-    }
-    Ok(())
-}
-
-/// Builds the render scene. `limits` bounds its size.
+/// Validates, imports the scene's files and builds: for a description made
+/// in code. A parsed scene ([`super::SceneSource::load`]) is already
+/// validated and imported and goes to [`build_imported`].
 pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError> {
     desc.validate()?;
+    let imports = import_files(desc, limits)?;
+    build_imported(desc, imports)
+}
+
+/// Builds the render scene of a validated description from its imported
+/// files (which [`import_files`] checked against the limits).
+pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, SceneError> {
     let names: Vec<&String> = desc.materials.keys().collect();
-    let materials: Vec<Material> = desc.materials.values().map(material).collect();
+    let materials: Vec<Material> = desc
+        .materials
+        .values()
+        .map(|m| Material::new(bsdf(m)))
+        .collect();
     let mut b = Builder {
         prims: Vec::new(),
         tris: Vec::new(),
         normals: Vec::new(),
         uvs: Vec::new(),
-        albedo_maps: vec![None; materials.len()],
         materials,
         textures: Vec::new(),
         spheres: Vec::new(),
@@ -428,20 +465,7 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
         hi: DVec3::splat(f64::NEG_INFINITY),
     };
 
-    // Count triangles before allocating any.
-    let total = triangle_count(desc);
-    if total > limits.max_triangles {
-        return Err(SceneError::too_large(
-            "/shapes",
-            format!(
-                "the scene has {total} triangles, more than the limit of {}",
-                limits.max_triangles
-            ),
-        ));
-    }
-
     let mut gltf_camera = None;
-    let mut triangles = total;
     for (i, sd) in desc.shapes.iter().enumerate() {
         let path = format!("/shapes/{i}");
         let surface = sd.surface();
@@ -556,16 +580,14 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                 b.disk_shape.push(shape);
                 Some(Emitter::Disk { disk, prim })
             }
-            ShapeDesc::Gltf(g) => {
-                let Some(root) = &limits.asset_root else {
-                    return Err(SceneError::unsupported(
-                        format!("{path}/file"),
-                        "gltf shapes need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
-                    ));
-                };
-                let budget = limits.max_triangles.saturating_sub(triangles);
-                let imp = super::gltf::import(root, &g.file, &m, &path, budget)?;
-                triangles += imp.triangle_count();
+            ShapeDesc::Gltf(_) => {
+                let imp = imports
+                    .shapes
+                    .get_mut(i)
+                    .and_then(Option::take)
+                    .ok_or_else(|| {
+                        SceneError::invalid(format!("{path}/file"), "the file was not imported")
+                    })?;
                 if gltf_camera.is_none() {
                     gltf_camera = imp.camera.clone();
                 }
@@ -585,7 +607,11 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
                 p: v3(DVec3::from_array(*position)),
                 intensity: rgb(Some(*intensity)),
             },
-            LightDesc::Environment(env) => environment_light(env, &format!("/lights/{i}"), limits)?,
+            LightDesc::Environment(env) => environment_light(
+                env,
+                &format!("/lights/{i}"),
+                imports.maps.get_mut(i).and_then(Option::take),
+            )?,
         });
     }
 
@@ -627,7 +653,6 @@ pub fn build(desc: &SceneDesc, limits: &BuildLimits) -> Result<Scene, SceneError
     Ok(Scene {
         camera,
         materials: b.materials,
-        albedo_maps: b.albedo_maps,
         textures: b.textures,
         shapes: b.shapes,
         tris: b.tris,

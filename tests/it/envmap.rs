@@ -50,8 +50,8 @@ fn write_hdr(dir: &Path, name: &str, w: u32, h: u32, c: [f32; 3]) {
 
 fn build_in(dir: &Path, scene: &Value) -> Result<render::Scene, scene::SceneError> {
     let desc = scene::parse_value(scene)?;
-    scene::check_files(&desc, &BuildLimits::with_assets(dir))?;
-    scene::build(&desc, &BuildLimits::with_assets(dir))
+    let imports = scene::import_files(&desc, &BuildLimits::with_assets(dir))?;
+    scene::build_imported(&desc, imports)
 }
 
 fn render_in(dir: &Path, scene: &Value, settings: &Settings) -> (Snapshot, render::Progress) {

@@ -10,8 +10,8 @@
 use crate::common::stats;
 
 use clap::Parser;
+use radiant::cli::compare::{self, CompareArgs};
 use radiant::render::{self, PassOptions, SamplerKind, Settings, Snapshot, Strategy};
-use radiant::report::comparison::{self, CompareArgs};
 use radiant::report::{EfficiencyBasis, SeriesObserver};
 use serde_json::{json, Value};
 
@@ -228,7 +228,7 @@ fn compare_runs_end_to_end_and_writes_its_files() {
         ]
     };
     let args = Cmd::parse_from(argv("a")).args;
-    let r = comparison::run(&args).unwrap();
+    let r = compare::run(&args).unwrap();
     assert_eq!(r.rows.len(), 25);
     assert!(r.skipped.is_empty());
     assert!(r.reference.contains("cached as"), "{}", r.reference);
@@ -255,7 +255,7 @@ fn compare_runs_end_to_end_and_writes_its_files() {
     assert_eq!(json["series"].as_array().unwrap().len(), 25);
 
     // The second run finds the reference in the cache.
-    let r2 = comparison::run(&Cmd::parse_from(argv("b")).args).unwrap();
+    let r2 = compare::run(&Cmd::parse_from(argv("b")).args).unwrap();
     assert!(r2.reference.contains("from the cache"), "{}", r2.reference);
 }
 
@@ -282,7 +282,7 @@ fn compare_skips_strategies_that_cannot_reach_point_lights() {
         "--quiet",
     ])
     .args;
-    let r = comparison::run(&args).unwrap();
+    let r = compare::run(&args).unwrap();
     assert_eq!(r.skipped.len(), 3, "{:?}", r.skipped);
     assert_eq!(r.rows.len(), 4);
     assert!(r
@@ -295,4 +295,52 @@ fn compare_skips_strategies_that_cannot_reach_point_lights() {
         .iter()
         .filter(|row| row.sampler == SamplerKind::Stratified)
         .all(|row| row.note.is_some()));
+}
+
+/// A render split by sample index adds up to the render in one piece: the
+/// films of samples 0..5 and 5..16 summed are the film of 0..16, pixel by
+/// pixel, to f64 rounding (what a farm of workers relies on).
+#[test]
+fn batches_of_samples_add_up_to_the_whole_render() {
+    let text = radiant::scene::bundled("cornell-box").unwrap();
+    let scene = radiant::scene::load_str(text, &Default::default()).unwrap();
+    for sampler in [
+        SamplerKind::Independent,
+        SamplerKind::Sobol,
+        SamplerKind::Stratified,
+    ] {
+        let settings = Settings {
+            spp: Some(16),
+            sampler,
+            resolution: Some([32, 32]),
+            ..Settings::default()
+        };
+        let whole = render::render_samples(&scene, &settings, 0, 16, &render::NoObserver);
+        let a = render::render_samples(&scene, &settings, 0, 5, &render::NoObserver);
+        let b = render::render_samples(&scene, &settings, 5, 11, &render::NoObserver);
+        let full = render::render(
+            &scene,
+            &settings,
+            &PassOptions::default(),
+            &mut render::NoObserver,
+        );
+        for (i, w) in whole.film.pixels.iter().enumerate() {
+            for k in 0..3 {
+                let parts = a.film.pixels[i].sum[k] + b.film.pixels[i].sum[k];
+                let tol = 1e-12 * w.sum[k].abs().max(1e-30);
+                assert!(
+                    (parts - w.sum[k]).abs() <= tol,
+                    "{sampler:?} pixel {i}: {parts} vs {}",
+                    w.sum[k]
+                );
+                let prog = full.film.pixels[i].sum[k];
+                assert!(
+                    (prog - w.sum[k]).abs() <= tol,
+                    "{sampler:?} pixel {i}: progressive {prog} vs {}",
+                    w.sum[k]
+                );
+            }
+        }
+        assert_eq!(whole.film.spp, 16);
+    }
 }
