@@ -86,7 +86,8 @@ pub fn power_heuristic(a: f32, b: f32) -> f32 {
     }
 }
 
-/// The warps the packet path tracer uses, written for lanes ([`Float`]) and
+/// The warps the packet path tracer uses, written for lanes
+/// ([`Float`](crate::render::simd::Float)) and
 /// used one lane at a time by the scalar functions above, so that both give
 /// the same directions for the same random numbers, bit for bit. Branches
 /// are selects: a lane's choice is a mask, not a jump.

@@ -18,7 +18,7 @@
 //!   `KHR_materials_transmission` becomes smooth glass (`dielectric`, of
 //!   `KHR_materials_ior`'s index, 1.5 by default). Emissive factor ×
 //!   `KHR_materials_emissive_strength` makes the primitive an area light.
-//!   [`material`] is the one place a glTF material becomes ours.
+//!   [`bsdf`] is the one place a glTF material becomes ours.
 //! - URIs of buffers and images are either `data:` URIs or paths relative to
 //!   the file, inside the asset folder (see [`super::assets`]).
 //! - A file whose `extensionsRequired` names anything not in [`SUPPORTED`]

@@ -1,7 +1,7 @@
 //! The acceleration structure, with closest-hit and shadow (any-hit)
 //! queries over every primitive — triangles and the analytic spheres and
-//! disks — in one eight-wide BVH ([`bvh`]): eight child boxes per node and
-//! leaves of one or two packs of eight triangles ([`pack`]), each tested
+//! disks — in one eight-wide BVH (`bvh.rs`): eight child boxes per node and
+//! leaves of one or two packs of eight triangles (`pack.rs`), each tested
 //! against a ray in one AVX2 pass. A scene of a few dozen triangles (a
 //! Cornell box) gets no tree, only its packs, all tested.
 //!
