@@ -25,8 +25,8 @@ use std::path::Path;
 
 /// Z-tests against closed forms in this file (for the Šidák correction):
 /// 3 constant maps × 5 strategies × 5 samplers × 3 channels, and the
-/// patches' 11 + 10 + 8.
-const TESTS: usize = 225 + 29;
+/// patches' 11 + 10 + 8, and the patch beside a disk light's 3.
+const TESTS: usize = 225 + 32;
 
 /// Writes a `w`×`h` EXR (f32) of `f(column, row from the top)`.
 fn write_exr(dir: &Path, name: &str, w: u32, h: u32, f: impl Fn(u32, u32) -> [f32; 3]) {
@@ -346,7 +346,33 @@ fn a_small_bright_patch_is_a_small_distant_light() {
             "{st:?}: light from below the floor"
         );
     }
-    judge(&family, 29);
+
+    // The medium patch beside a disk light (radius R at height h, facing
+    // the floor; the patch, 37°–45° from the zenith, is outside the disk's
+    // 11° cone): light sampling picks between the two by power, and the
+    // irradiances add, E = E_patch + π·Le·R²/(R² + h²). (Samples enough
+    // for MIS to see an error of 1% at 5 standard errors.)
+    let (size, patch) = ((128, 64), (70, 74, 13, 16));
+    let (r, h, le) = (0.2, 1.0, 5.0);
+    let mut both = floor_under("medium.exr", rho, None);
+    both["shapes"].as_array_mut().unwrap().push(json!(
+        {"type": "disk", "emission": le,
+         "transform": [{"scale": r}, {"rotate": {"axis": [1, 0, 0], "angle": 90}}, {"translate": [0, h, 0]}]}));
+    let want = closed(size, patch, 100.0) + rho / PI * PI * le * r * r / (r * r + h * h);
+    for (st, sa, spp) in [
+        (Strategy::Light, SamplerKind::Independent, 1024),
+        (Strategy::Mis, SamplerKind::Sobol, 1024),
+        (Strategy::Bsdf, SamplerKind::Independent, 16384),
+    ] {
+        let (s, p) = render_in(&dir, &both, &settings(st, sa, spp, 1));
+        assert_eq!(p.nan_samples, 0);
+        let (m, se) = pixel_mean_se(&s, 0);
+        family.add(
+            format!("patch and disk {st:?} {sa:?}: {m:.6} vs {want:.6}"),
+            (m - want) / se.max(1e-300),
+        );
+    }
+    judge(&family, 32);
 
     // `light`, `mis` and `bsdf` agree on a whole image of a sphere on the
     // floor under the medium patch (16× the samples for bsdf, in 16×16
