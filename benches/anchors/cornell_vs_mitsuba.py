@@ -2,6 +2,7 @@
 
     cargo build --release
     python3 benches/anchors/cornell_vs_mitsuba.py [--rounds 3] [--spp 256] [--threads 2]
+    python3 benches/anchors/cornell_vs_mitsuba.py --mesh-levels 8 --spp 32   # the mesh box
 
 Renders the bundled `cornell-box` (256², 7 bounces, roulette from bounce 4,
 MIS, box filter) with radiant (independent and sobol samplers, the packet
@@ -11,6 +12,11 @@ after round in the same run. For each it prints samples/s, the RMSE against
 the bundled 16k-spp reference (scenes/references/cornell-box.exr, made by
 benches/anchors/mitsuba_reference.py) and the efficiency 1 / (MSE · time),
 medians over the rounds, and the ratios to Mitsuba's best.
+
+With --mesh-levels N the short box is replaced by a sphere of radius 0.3
+standing where it stood, as an icosphere of 20·4^N flat triangles (N = 8:
+1 310 720), written as an inline mesh: the mesh Cornell box. It has no
+reference, so only samples/s are compared.
 
 Timing: radiant's own render time (scene loading excluded); Mitsuba's
 `mi.render` call after a warm-up render of the same scene object (so the
@@ -50,8 +56,48 @@ def read_exr(path):
         return np.stack([np.asarray(ch[c].pixels, dtype=np.float64) for c in "RGB"], axis=-1)
 
 
+def icosphere(levels):
+    """Unit icosphere: vertices (n, 3) and faces (m, 3), edges split at
+    their midpoints and pushed out to the sphere, shared vertices kept."""
+    t = (1 + 5 ** 0.5) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]],
+                 dtype=np.float64)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]], dtype=np.int64)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for _ in range(levels):
+        edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        key = np.sort(edges, axis=1)
+        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        mid = v[uniq[:, 0]] + v[uniq[:, 1]]
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        m = inv.reshape(3, -1) + len(v)
+        a, b, c = f[:, 0], f[:, 1], f[:, 2]
+        ab, bc, ca = m[0], m[1], m[2]
+        f = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
+                            np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+        v = np.concatenate([v, mid])
+    return v, f
+
+
+def mesh_box(levels):
+    """The Cornell box with its short box replaced by an icosphere."""
+    scene = ms.read_scene(os.path.join(ROOT, "scenes/cornell-box.json"))
+    cubes = [i for i, s in enumerate(scene["shapes"]) if s["type"] == "cube"]
+    short = cubes[0]
+    v, f = icosphere(levels)
+    center, radius = np.array([0.335, -0.7, 0.38]), 0.3
+    p = v * radius + center
+    scene["shapes"][short] = {"type": "mesh", "material": scene["shapes"][short]["material"],
+                              "positions": np.round(p, 7).tolist(), "indices": f.tolist()}
+    return scene
+
+
 def radiant(binary, sampler, lanes, args, out):
-    cmd = [binary, "render", "cornell-box", "--spp", str(args.spp), "--max-depth", "7",
+    cmd = [binary, "render", args.scene_arg, "--spp", str(args.spp), "--max-depth", "7",
            "--rr-depth", "4", "--strategy", "mis", "--sampler", sampler, "--seed", "1",
            "--lanes", lanes, "--threads", str(args.threads), "-o", out, "--stats"]
     stats = json.loads(subprocess.run(cmd, check=True, capture_output=True,
@@ -75,7 +121,9 @@ def main():
     ap.add_argument("--spp", type=int, default=256)
     ap.add_argument("--threads", type=int, default=os.cpu_count())
     ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/radiant"))
+    ap.add_argument("--mesh-levels", type=int, default=None)
     args = ap.parse_args()
+    args.scene_arg = "cornell-box"
 
     import drjit as dr
     mi.set_variant("llvm_ad_rgb")
@@ -84,9 +132,16 @@ def main():
     ref_meta = json.load(open(os.path.join(ROOT, "scenes/references/cornell-box.json")))
     # The reference's own noise adds its MSE to every measured MSE.
     ref_mse = ref_meta["noise_rmse_est"] ** 2
-    scene_json = ms.read_scene(os.path.join(ROOT, "scenes/cornell-box.json"))
     samplers = ["independent", "multijitter", "ldsampler"]
     with tempfile.TemporaryDirectory() as tmp:
+        if args.mesh_levels is None:
+            scene_json = ms.read_scene(os.path.join(ROOT, "scenes/cornell-box.json"))
+        else:
+            scene_json = mesh_box(args.mesh_levels)
+            args.scene_arg = os.path.join(tmp, "mesh-box.json")
+            with open(args.scene_arg, "w") as fh:
+                json.dump(scene_json, fh)
+            samplers = ["independent"]
         scenes = {s: ms.load(scene_json, folder=tmp, spp=args.spp, sampler=s, max_depth=7,
                              rr_depth=4) for s in samplers}
         for s in samplers:  # warm-up: compile each kernel once
@@ -117,7 +172,10 @@ def main():
     best_mi = max(r[3] for r in rows if r[0].startswith("mitsuba"))
     best_mi_sps = max(r[1] for r in rows if r[0].startswith("mitsuba"))
     mi_indep = next(r for r in rows if r[0] == "mitsuba independent")
-    print(f"Cornell box 256², 7 bounces, {args.spp} spp, MIS, {args.threads} threads, "
+    what = ("Cornell box" if args.mesh_levels is None else
+            f"mesh Cornell box ({20 * 4 ** args.mesh_levels} sphere triangles; no reference: "
+            "RMSE and efficiency are not meaningful)")
+    print(f"{what} 256², 7 bounces, {args.spp} spp, MIS, {args.threads} threads, "
           f"{args.rounds} rounds (medians); reference noise RMSE {np.sqrt(ref_mse):.5f} "
           "subtracted in quadrature")
     print(f"{'renderer':<32} {'samples/s':>11} {'RMSE':>8} {'1/(MSE·t)':>10} "
