@@ -8,6 +8,7 @@
 pub mod accel;
 pub mod alias;
 pub mod camera;
+pub mod envmap;
 pub mod film;
 pub mod geometry;
 pub mod integrator;

@@ -8,12 +8,14 @@ use super::desc::*;
 use super::SceneError;
 use crate::render::accel::{Accel, Prim};
 use crate::render::camera::{Camera, Projection};
+use crate::render::envmap::{EnvMap, MapLight};
 use crate::render::light::{Emitter, Light, Lights};
 use crate::render::material::{Bsdf, Fresnel, Material, ALPHA_MIN};
 use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
 use crate::render::texture::Texture;
 use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3};
+use std::sync::Arc;
 
 /// Limits on what a scene may ask for, and where its files may be.
 #[derive(Clone, Debug)]
@@ -310,11 +312,15 @@ fn bsdf(m: &MaterialDesc) -> Bsdf {
     }
 }
 
-/// The glTF files of a scene, imported once: what [`import_files`] read
-/// for each shape (None for shapes that name no file), which
-/// [`build_imported`] then builds from without reading them again.
+/// The files of a scene, imported once: what [`import_files`] read for
+/// each shape (glTF files; None for shapes that name no file) and for each
+/// light (environment maps, shared by `Arc`), which [`build_imported`] then
+/// builds from without reading them again.
 #[derive(Clone, Debug, Default)]
-pub struct Imports(Vec<Option<super::gltf::Import>>);
+pub struct Imports {
+    shapes: Vec<Option<super::gltf::Import>>,
+    maps: Vec<Option<Arc<EnvMap>>>,
+}
 
 /// Reads every file the scene names, as the build needs them: a missing or
 /// refused file, an unsupported extension, too many triangles or a missing
@@ -356,7 +362,69 @@ pub fn import_files(desc: &SceneDesc, limits: &BuildLimits) -> Result<Imports, S
     if desc.camera.is_none() {
         gltf_camera_of(camera, desc.resolution())?;
     }
-    Ok(Imports(imports))
+    let maps = import_maps(desc, limits)?;
+    Ok(Imports {
+        shapes: imports,
+        maps,
+    })
+}
+
+/// Reads the environment maps the scene names, one per light (None for
+/// lights that name no file): a missing, refused, unreadable or oversized
+/// map is found here. Scenes that name the same file share one decoded
+/// map ([`super::assets::environment_map`]).
+fn import_maps(
+    desc: &SceneDesc,
+    limits: &BuildLimits,
+) -> Result<Vec<Option<Arc<EnvMap>>>, SceneError> {
+    let mut maps = Vec::with_capacity(desc.lights.len());
+    for (i, l) in desc.lights.iter().enumerate() {
+        let LightDesc::Environment(EnvironmentDesc {
+            file: Some(file), ..
+        }) = l
+        else {
+            maps.push(None);
+            continue;
+        };
+        let fp = format!("/lights/{i}/file");
+        let Some(root) = &limits.asset_root else {
+            return Err(SceneError::unsupported(
+                fp,
+                "environment maps need a folder to read files from (a scene file's folder, or the server's asset folder); this scene was given none",
+            ));
+        };
+        let map = super::assets::environment_map(root, file).map_err(|e| {
+            if e.too_large {
+                SceneError::too_large(&fp, e.message)
+            } else {
+                SceneError::invalid(&fp, e.message)
+            }
+        })?;
+        maps.push(Some(map));
+    }
+    Ok(maps)
+}
+
+/// The light of an `environment`: constant, or the map [`import_maps`]
+/// read for it, scaled and turned.
+fn environment_light(
+    env: &EnvironmentDesc,
+    path: &str,
+    map: Option<Arc<EnvMap>>,
+) -> Result<Light, SceneError> {
+    if env.file.is_none() {
+        return Ok(Light::Environment {
+            radiance: rgb(env.radiance),
+        });
+    }
+    let map = map
+        .ok_or_else(|| SceneError::invalid(format!("{path}/file"), "the file was not imported"))?;
+    let r = env.rotation(path)?;
+    Ok(Light::EnvironmentMap(MapLight::new(
+        map,
+        env.scale.unwrap_or(1.0) as f32,
+        r.as_mat3(),
+    )))
 }
 
 /// Validates, imports the scene's files and builds: for a description made
@@ -510,9 +578,13 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                 Some(Emitter::Disk { disk, prim })
             }
             ShapeDesc::Gltf(_) => {
-                let imp = imports.0.get_mut(i).and_then(Option::take).ok_or_else(|| {
-                    SceneError::invalid(format!("{path}/file"), "the file was not imported")
-                })?;
+                let imp = imports
+                    .shapes
+                    .get_mut(i)
+                    .and_then(Option::take)
+                    .ok_or_else(|| {
+                        SceneError::invalid(format!("{path}/file"), "the file was not imported")
+                    })?;
                 if gltf_camera.is_none() {
                     gltf_camera = imp.camera.clone();
                 }
@@ -523,7 +595,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
         b.push_shape(material, emission, emitter);
     }
 
-    for l in &desc.lights {
+    for (i, l) in desc.lights.iter().enumerate() {
         b.lights.push(match l {
             LightDesc::Point(PointLightDesc {
                 position,
@@ -532,9 +604,11 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                 p: v3(DVec3::from_array(*position)),
                 intensity: rgb(Some(*intensity)),
             },
-            LightDesc::Environment(EnvironmentDesc { radiance }) => Light::Environment {
-                radiance: rgb(Some(*radiance)),
-            },
+            LightDesc::Environment(env) => environment_light(
+                env,
+                &format!("/lights/{i}"),
+                imports.maps.get_mut(i).and_then(Option::take),
+            )?,
         });
     }
 

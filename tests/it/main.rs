@@ -8,6 +8,7 @@ mod agreement;
 mod cli;
 mod convergence;
 mod dashboard_browser;
+mod envmap;
 mod estimators;
 mod farm;
 mod gltf;
