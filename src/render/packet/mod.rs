@@ -10,8 +10,9 @@
 //!
 //! It models what most scenes are and nothing more: Lambertian materials
 //! without textures, triangles with flat normals, area lights made of
-//! triangles (a Cornell box, a mesh under a ceiling light), with the
-//! independent or Sobol sampler and any strategy but `uniform`.
+//! triangles and no environment (a Cornell box, a mesh under a ceiling
+//! light), with the independent or Sobol sampler and any strategy but
+//! `uniform`.
 //! [`PacketScene::new`] says whether a render qualifies; any other renders
 //! with the scalar loop (`integrator::li`), which is the reference this loop
 //! follows: fed the same random numbers, a lane takes the path the scalar
@@ -83,6 +84,7 @@ impl<'a> PacketScene<'a> {
             settings.sampler,
             SamplerKind::Independent | SamplerKind::Sobol
         ) || settings.strategy == Strategy::Uniform
+            || scene.lights.environment.is_some()
             || scene.accel.has_analytic()
             || scene.tris.iter().any(|t| t.normals.is_some())
             || scene
