@@ -108,16 +108,27 @@ pub async fn parse_blocking<R: Send + 'static>(
 
 /// Reads and checks a job request.
 pub async fn check_request(state: &AppState, body: Bytes) -> Result<Valid, ApiError> {
-    parse_blocking(state, body, |body, limits, build| {
+    let farm = state.store.is_farm();
+    parse_blocking(state, body, move |body, limits, build| {
         let req: JobRequest = parse_json(body)?;
-        check(
+        let valid = check(
             req.scene,
             req.settings.as_ref(),
             req.priority,
             req.reference,
             limits,
             build,
-        )
+        )?;
+        // A farm's batches are fixed ranges of sample indices, merged as
+        // they come: nothing there stops on an error or allocates by it yet.
+        if farm && valid.settings.target_error.is_some() {
+            return Err(ApiError::unprocessable(
+                "invalid_settings",
+                "/settings/target_error",
+                "target_error and adaptive are not supported by a render farm (--database postgres://…) yet: give spp or time_limit_s".to_string(),
+            ));
+        }
+        Ok(valid)
     })
     .await
 }

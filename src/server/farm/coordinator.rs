@@ -271,6 +271,8 @@ fn progress_of(t: &Tracked, seconds: f64) -> Progress {
         rays: t.totals.rays.max(0) as u64,
         shadow_rays: t.totals.shadow_rays.max(0) as u64,
         nan_samples: t.totals.nan.max(0) as u64,
+        mean_spp: t.totals.samples.max(0) as f64,
+        ..Progress::default()
     }
 }
 
