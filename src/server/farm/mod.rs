@@ -554,25 +554,35 @@ impl Farm {
         if done.is_empty() {
             return Ok(0);
         }
-        let mut merged = film.clone();
-        let mut t = totals.clone();
-        for b in &done {
-            let sums = b.sums.as_deref().unwrap_or_default();
-            add_sums(&mut merged, sums).with_context(|| {
-                format!(
-                    "batch of samples {}..{} of job {job}",
-                    b.first,
-                    b.first + b.count
-                )
-            })?;
-            t.samples += b.count;
-            t.batches += 1;
-            t.rays += b.rays;
-            t.shadow_rays += b.shadow_rays;
-            t.nan += b.nan;
-            t.render_ms += b.render_ms;
-            t.reclaims += (b.claims - 1).max(0);
-        }
+        let batches = done.len();
+        // Adding and encoding films is CPU work (48 bytes a pixel per
+        // batch): off the async threads, while the transaction waits.
+        let (merged, t, bytes) = {
+            let mut merged = film.clone();
+            let mut t = totals.clone();
+            tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
+                for b in &done {
+                    let sums = b.sums.as_deref().unwrap_or_default();
+                    add_sums(&mut merged, sums).with_context(|| {
+                        format!(
+                            "batch of samples {}..{} of job {job}",
+                            b.first,
+                            b.first + b.count
+                        )
+                    })?;
+                    t.samples += b.count;
+                    t.batches += 1;
+                    t.rays += b.rays;
+                    t.shadow_rays += b.shadow_rays;
+                    t.nan += b.nan;
+                    t.render_ms += b.render_ms;
+                    t.reclaims += (b.claims - 1).max(0);
+                }
+                let bytes = encode_sums(&merged);
+                Ok((merged, t, bytes))
+            })
+            .await??
+        };
         sqlx::query(
             "INSERT INTO results (job_id, samples, batches, rays, shadow_rays, nan, render_ms, \
              reclaims, sums) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) ON CONFLICT (job_id) DO UPDATE SET \
@@ -588,14 +598,15 @@ impl Farm {
         .bind(t.nan)
         .bind(t.render_ms)
         .bind(t.reclaims)
-        .bind(encode_sums(&merged))
+        .bind(bytes)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
+        let mut merged = merged;
         merged.set_spp(t.samples.clamp(0, u32::MAX as i64) as u32);
         *film = merged;
         *totals = t;
-        Ok(done.len())
+        Ok(batches)
     }
 }
 
