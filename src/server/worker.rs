@@ -399,6 +399,50 @@ fn storage_failure(what: &str, e: &anyhow::Error) -> JobFailure {
     }
 }
 
+/// A farm's end files could not be written before the server stopped:
+/// the database was away. The job stays running there, and the next
+/// server ends it from its merged batches.
+#[derive(Debug)]
+struct Interrupted;
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the server stopped while the database was away")
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
+/// Writes one of a job's end files. A farm's database away for a while
+/// (connections lost, refused, timing out) is waited out with backoff —
+/// a job is not failed for it — unless the server stops first
+/// ([`Interrupted`]). Any other error is the job's.
+async fn put_end_file(state: &AppState, key: &str, bytes: Vec<u8>) -> anyhow::Result<()> {
+    if !state.store.is_farm() {
+        return state.store.put_file(key, bytes).await;
+    }
+    let mut stop = state.shutdown_signal();
+    let mut wait = Duration::from_millis(200);
+    loop {
+        match state.store.put_file(key, bytes.clone()).await {
+            Ok(()) => return Ok(()),
+            Err(e) if super::farm::is_transient(&e) => {
+                tracing::warn!(
+                    key,
+                    error = format!("{e:#}"),
+                    "the database is away; retrying"
+                );
+                tokio::select! {
+                    _ = tokio::time::sleep(wait) => {}
+                    _ = stop.wait_for(|s| *s) => return Err(Interrupted.into()),
+                }
+                wait = (wait * 2).min(Duration::from_secs(5));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 /// Ends a run: requeued when the server stopped it; otherwise its files
 /// are saved and its end recorded — `failed` when a file cannot be
 /// written, never a `completed` without its image.
@@ -427,9 +471,15 @@ pub(super) async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
             progress,
             cancelled,
             observer,
-        } => finished_render(state, live, film, &progress, cancelled, &observer).await,
+        } => match finished_render(state, live, film, &progress, cancelled, &observer).await {
+            Some(o) => o,
+            None => return interrupted(state, live),
+        },
     };
     if let Err(e) = save_report(state, live).await {
+        if e.is::<Interrupted>() {
+            return interrupted(state, live);
+        }
         tracing::error!(%id, error = format!("{e:#}"), "cannot save the report");
         if outcome.status != Status::Failed {
             outcome.status = Status::Failed;
@@ -441,6 +491,14 @@ pub(super) async fn finish_job(state: &AppState, live: &Arc<Live>, ran: Ran) {
         outcome.progress.eta_s = None;
     }
     record(state, live, outcome).await;
+}
+
+/// A farm's job whose end could not be written before the server
+/// stopped: it stays running in the database (its merged film is there)
+/// and leaves this server's memory.
+fn interrupted(state: &AppState, live: &Live) {
+    tracing::warn!(id = %live.id, "stopping before the job's end could be written; the next server ends it");
+    forget(state, live.id);
 }
 
 /// The server is stopping: the job starts again next time.
@@ -467,7 +525,7 @@ async fn finished_render(
     progress: &Progress,
     cancelled: bool,
     observer: &JobObserver,
-) -> Outcome {
+) -> Option<Outcome> {
     let id = live.id;
     let mut status = if cancelled {
         Status::Canceled
@@ -496,6 +554,7 @@ async fn finished_render(
                 .fetch_add(1, Ordering::Relaxed);
         }
         Ok(None) => {}
+        Err(e) if e.is::<Interrupted>() => return None,
         Err(e) => {
             tracing::error!(%id, error = format!("{e:#}"), "cannot save the final image");
             status = Status::Failed;
@@ -504,14 +563,14 @@ async fn finished_render(
     }
     tracing::info!(%id, status = status.as_str(), spp = progress.spp, "job finished");
     live.state.send_modify(|v| v.frames = frames);
-    Outcome {
+    Some(Outcome {
         status,
         failure,
         progress: pv,
         estimate,
         has_image,
         frames,
-    }
+    })
 }
 
 /// Writes the final PNG and EXR (files first; the store says they exist
@@ -535,14 +594,8 @@ async fn save_final_image(
     })
     .await??;
     let id = live.id;
-    state
-        .store
-        .put_file(&format!("jobs/{id}/image.png"), frame.png.to_vec())
-        .await?;
-    state
-        .store
-        .put_file(&format!("jobs/{id}/image.exr"), exr.to_vec())
-        .await?;
+    put_end_file(state, &format!("jobs/{id}/image.png"), frame.png.to_vec()).await?;
+    put_end_file(state, &format!("jobs/{id}/image.exr"), exr.to_vec()).await?;
     live.frame.send_replace(Some(frame));
     Ok(Some(err))
 }
@@ -635,10 +688,7 @@ fn forget(state: &AppState, id: Uuid) {
 /// Keeps the run's series with the job's images, for `GET .../report`.
 async fn save_report(state: &AppState, live: &Live) -> anyhow::Result<()> {
     let series = serde_json::to_vec(&live.series())?;
-    state
-        .store
-        .put_file(&format!("jobs/{}/report.json", live.id), series)
-        .await
+    put_end_file(state, &format!("jobs/{}/report.json", live.id), series).await
 }
 
 /// The stored series of a finished job, if it was saved.

@@ -160,7 +160,8 @@ async fn a_worker_killed_mid_batch_loses_only_that_batch() {
     // first batch is merged, so the kill lands in the middle of the job).
     wait_db(
         &pool,
-        "SELECT EXISTS (SELECT 1 FROM results) AND EXISTS (SELECT 1 FROM batches \
+        "SELECT (EXISTS (SELECT 1 FROM results) OR EXISTS (SELECT 1 FROM batches \
+         WHERE status = 'merged')) AND EXISTS (SELECT 1 FROM batches \
          WHERE worker = 'victim' AND status = 'claimed')",
         Duration::from_secs(60),
     )
@@ -186,9 +187,11 @@ async fn a_server_killed_and_started_again_loses_nothing() {
     let _w = worker(&url, "w", &["--threads", "1", "--batch-spp", "8"]);
     let v = submit(&server.base, &cornell(96, 96)).await;
     let id = v["id"].as_str().unwrap().to_string();
+    // Merged in the server's memory, not yet in `results`: the next
+    // server reads the merged batches back.
     wait_db(
         &pool,
-        "SELECT COALESCE((SELECT samples > 0 FROM results), false)",
+        "SELECT EXISTS (SELECT 1 FROM batches WHERE status = 'merged')",
         Duration::from_secs(60),
     )
     .await;
@@ -247,4 +250,189 @@ async fn cancel_stops_every_workers_batch_and_an_urgent_job_goes_first() {
     wait_status(&server.base, small_id, "completed", Duration::from_secs(30)).await;
     eprintln!("cancel to the next job completed: {:?}", t0.elapsed());
     assert_eq!(job(&server.base, big_id).await["status"], "canceled");
+}
+
+/// Holds the final image's write (`INSERT INTO files` of an `image.png`)
+/// in the database while the test's `gate` table has a row: the test can
+/// then take the database away exactly while the job is ending.
+async fn gate_final_images(pool: &PgPool) {
+    sqlx::raw_sql(
+        "CREATE TABLE gate (x INT); INSERT INTO gate VALUES (1); \
+         CREATE FUNCTION hold_images() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN \
+           IF NEW.key LIKE 'jobs/%/image.png' THEN \
+             WHILE EXISTS (SELECT 1 FROM gate) LOOP PERFORM pg_sleep(0.02); END LOOP; \
+           END IF; RETURN NEW; END $$; \
+         CREATE TRIGGER hold_images BEFORE INSERT ON files FOR EACH ROW EXECUTE FUNCTION hold_images();",
+    )
+    .execute(pool)
+    .await
+    .unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs PostgreSQL: set RADIANT_TEST_DATABASE_URL (.ci/run does)"]
+async fn postgres_away_mid_job_and_while_it_ends_fails_nothing() {
+    use crate::common::proxy::{target, Proxy};
+    let (url, pool) = fresh_database("away").await;
+    // The server and the workers reach PostgreSQL through a proxy the
+    // test can cut; the test itself reads it directly.
+    let proxy = Proxy::start(target(&url)).await;
+    let via = proxy.url(&url);
+    let server = serve_farm(&via, &temp_dir("farm-away"), &["--no-render"]);
+    gate_final_images(&pool).await;
+    let flags = ["--threads", "1", "--batch-spp", "2"];
+    let _w: Vec<Reap> = (0..2)
+        .map(|i| worker(&via, &format!("w{i}"), &flags))
+        .collect();
+    let v = submit(&server.base, &cornell(64, 128)).await;
+    let id = v["id"].as_str().unwrap().to_string();
+    // Away once while batches are being rendered and merged…
+    wait_db(
+        &pool,
+        "SELECT EXISTS (SELECT 1 FROM batches WHERE status = 'merged')",
+        Duration::from_secs(60),
+    )
+    .await;
+    proxy.down();
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    proxy.up();
+    // …and once while the server writes the job's final image: every
+    // connection cut (the one inside the write too), none let in for a
+    // while.
+    wait_db(
+        &pool,
+        "SELECT EXISTS (SELECT 1 FROM pg_stat_activity WHERE state = 'active' \
+         AND query LIKE 'INSERT INTO files%')",
+        Duration::from_secs(120),
+    )
+    .await;
+    proxy.down();
+    sqlx::query(
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity \
+         WHERE application_name = 'radiant' AND datname = current_database()",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
+    sqlx::query("DELETE FROM gate")
+        .execute(&pool)
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    assert_eq!(
+        job(&server.base, &id).await["status"],
+        "running",
+        "not ended while its end could not be written"
+    );
+    proxy.up();
+    let done = wait_status(&server.base, &id, "completed", Duration::from_secs(120)).await;
+    assert_eq!(
+        done["attempts"], 1,
+        "the job went on, it did not start again"
+    );
+    assert!(done["error"].is_null(), "{done}");
+    let (samples, _, sums) = results(&pool, &id).await;
+    assert_eq!(samples, 64, "every sample once");
+    assert_equals_single_process(&done, &sums);
+    let png = reqwest::get(format!("{}/v1/jobs/{id}/image.png", server.base))
+        .await
+        .unwrap();
+    assert_eq!(png.status(), 200);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs PostgreSQL: set RADIANT_TEST_DATABASE_URL (.ci/run does)"]
+async fn small_jobs_share_the_workers_with_a_huge_one_and_an_urgent_job_goes_next() {
+    let (url, pool) = fresh_database("fair").await;
+    let server = serve_farm(&url, &temp_dir("farm-fair"), &["--no-render"]);
+    // Every new batch, in the order claimed.
+    sqlx::raw_sql(
+        "CREATE TABLE claim_log (id BIGINT GENERATED ALWAYS AS IDENTITY, job_id TEXT); \
+         CREATE FUNCTION log_claim() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN \
+           INSERT INTO claim_log (job_id) VALUES (NEW.job_id); RETURN NEW; END $$; \
+         CREATE TRIGGER log_claim AFTER INSERT ON batches FOR EACH ROW EXECUTE FUNCTION log_claim();",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
+    let flags = ["--threads", "1", "--batch-spp", "2"];
+    let _w: Vec<Reap> = (0..2)
+        .map(|i| worker(&url, &format!("w{i}"), &flags))
+        .collect();
+    let huge = submit(&server.base, &cornell(60000, 32)).await;
+    let huge_id = huge["id"].as_str().unwrap().to_string();
+    wait_db(
+        &pool,
+        &format!("SELECT COUNT(*) >= 4 FROM claim_log WHERE job_id = '{huge_id}'"),
+        Duration::from_secs(60),
+    )
+    .await;
+    let mut small = Vec::new();
+    for _ in 0..4 {
+        let v = submit(&server.base, &cornell(8, 32)).await;
+        small.push(v["id"].as_str().unwrap().to_string());
+    }
+    for id in &small {
+        wait_status(&server.base, id, "completed", Duration::from_secs(120)).await;
+    }
+    assert_eq!(
+        job(&server.base, &huge_id).await["status"],
+        "running",
+        "the small jobs did not wait for the huge one"
+    );
+    let log: Vec<(i64, String)> = sqlx::query_as("SELECT id, job_id FROM claim_log ORDER BY id")
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+    let is_small = |j: &String| small.contains(j);
+    let first = log.iter().position(|(_, j)| is_small(j)).unwrap();
+    let last = log.iter().rposition(|(_, j)| is_small(j)).unwrap();
+    let window = &log[first..=last];
+    let huge_share = window.iter().filter(|(_, j)| *j == huge_id).count();
+    eprintln!(
+        "while the small jobs ran: {} claims, {huge_share} of them the huge job's",
+        window.len()
+    );
+    assert!(
+        huge_share >= 1,
+        "the huge job kept a share of the workers: {window:?}"
+    );
+    // An urgent job: every claim from its submission on is its own, but
+    // for at most one per worker already claiming.
+    let mark: i64 = sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) FROM claim_log")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    let urgent = submit(
+        &server.base,
+        &json!({"scene": "cornell-box", "priority": 5,
+            "settings": {"spp": 4, "resolution": [32, 32]}}),
+    )
+    .await;
+    let urgent_id = urgent["id"].as_str().unwrap().to_string();
+    wait_status(
+        &server.base,
+        &urgent_id,
+        "completed",
+        Duration::from_secs(60),
+    )
+    .await;
+    let after: Vec<String> =
+        sqlx::query_scalar("SELECT job_id FROM claim_log WHERE id > $1 ORDER BY id")
+            .bind(mark)
+            .fetch_all(&pool)
+            .await
+            .unwrap();
+    let before_urgent = after.iter().position(|j| *j == urgent_id).unwrap();
+    assert!(
+        before_urgent <= 2,
+        "the urgent job's first batch came after {before_urgent} others: {after:?}"
+    );
+    let urgent_batches = after.iter().filter(|j| **j == urgent_id).count();
+    let urgent_span = after.iter().rposition(|j| *j == urgent_id).unwrap() + 1;
+    assert!(
+        urgent_span <= urgent_batches + 2,
+        "other jobs' claims while the urgent one had batches left: {after:?}"
+    );
+    assert_eq!(job(&server.base, &huge_id).await["status"], "running");
 }

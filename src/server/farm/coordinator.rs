@@ -20,12 +20,13 @@
 //! stay running, workers keep their rendered batches until they can write
 //! them.
 
-use super::{add_sums, Farm, Totals};
+use super::{add_sums, encode_sums, fold, Farm, Totals};
 use crate::render::{Film, Progress, Settings};
 use crate::server::model::{rfc3339, JobFailure, Status};
 use crate::server::reference;
 use crate::server::worker::{self, JobObserver, Live, Ran};
 use crate::server::AppState;
+use anyhow::Context;
 use std::collections::hash_map::Entry;
 use std::collections::{HashMap, HashSet};
 use std::sync::atomic::Ordering;
@@ -33,8 +34,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use uuid::Uuid;
 
-/// Film bytes merged per second at most (each merge rewrites the film).
-const MERGE_BYTES_PER_S: f64 = 50e6;
+/// How often a running job's merged film is written to `results` (and
+/// the batches folded into it deleted): what a restarted server reads
+/// back, besides the batches merged since.
+const CHECKPOINT_EVERY: Duration = Duration::from_secs(10);
 
 /// A running job as the coordinator follows it.
 struct Tracked {
@@ -47,8 +50,17 @@ struct Tracked {
     merge_every: Duration,
     merged_at: Option<Instant>,
     saved_at: Instant,
-    /// Time spent merging (for the log line at the end).
+    /// Merged batches folded into `film` since the last checkpoint.
+    pending: Vec<i64>,
+    checkpointed_at: Instant,
+    /// A merge or checkpoint failed, maybe after its statement committed:
+    /// the film is read back from the database before the next merge.
+    stale: bool,
+    /// Time spent taking and adding batches, checkpointing, and
+    /// publishing frames (for the log line at the end).
     merge_time: Duration,
+    checkpoint_time: Duration,
+    publish_time: Duration,
 }
 
 enum End {
@@ -148,14 +160,21 @@ async fn tick(
                 end = Some(End::Completed);
             }
         }
+        if std::mem::take(&mut t.stale) {
+            if let Err(e) = reload(farm, id, t).await {
+                t.stale = true;
+                return Err(e);
+            }
+        }
         let due = end.is_some() || t.merged_at.is_none_or(|m| m.elapsed() >= t.merge_every);
         if due {
-            let t0 = Instant::now();
-            let merged = farm.merge(id, &mut t.film, &mut t.totals).await?;
-            t.merged_at = Some(Instant::now());
-            if merged > 0 {
-                t.merge_time += t0.elapsed();
-                publish(state, t, seconds).await;
+            match merge(farm, id, t).await {
+                Ok(0) => {}
+                Ok(_) => publish(state, t, seconds).await,
+                Err(e) => {
+                    t.stale = true;
+                    return Err(e);
+                }
             }
         }
         let target = r.spp_target.or(t.settings.target_spp().map(i64::from));
@@ -171,6 +190,13 @@ async fn tick(
                 .await
             {
                 tracing::warn!(%id, error = format!("{e:#}"), "cannot save progress");
+            }
+        }
+        let ending = end.is_some();
+        if !t.pending.is_empty() && (ending || t.checkpointed_at.elapsed() >= CHECKPOINT_EVERY) {
+            if let Err(e) = checkpoint(farm, id, t).await {
+                t.stale = true;
+                return Err(e);
             }
         }
         if let Some(end) = end {
@@ -205,12 +231,8 @@ async fn track(
     }
     let view = live.state.borrow().clone();
     let [w, h] = view.resolution;
-    let mut film = Box::new(Film::new(w, h));
-    let mut totals = Totals::default();
-    if let Some((t, sums)) = farm.result(id).await? {
-        add_sums(&mut film, &sums)?;
-        film.set_spp(t.samples.clamp(0, u32::MAX as i64) as u32);
-        totals = t;
+    let (film, totals, pending) = load(farm, id, w, h).await?;
+    if totals.batches > 0 {
         tracing::info!(%id, samples = totals.samples, "job picked up where it was");
     }
     let mut observer = Box::new(JobObserver::new(state, &live, &view.settings));
@@ -231,11 +253,7 @@ async fn track(
             Err(message) => fail(farm, id, "reference_unavailable", message).await?,
         }
     }
-    let film_bytes = w as f64 * h as f64 * super::PIXEL_BYTES as f64;
-    let merge_every = state
-        .config
-        .frame_interval
-        .max(Duration::from_secs_f64(film_bytes / MERGE_BYTES_PER_S));
+    let merge_every = state.config.frame_interval;
     Ok(Tracked {
         live,
         film,
@@ -246,8 +264,89 @@ async fn track(
         merge_every,
         merged_at: None,
         saved_at: Instant::now(),
+        pending,
+        checkpointed_at: Instant::now(),
+        stale: false,
         merge_time: Duration::ZERO,
+        checkpoint_time: Duration::ZERO,
+        publish_time: Duration::ZERO,
     })
+}
+
+/// The job's merged film as stored (`results` plus the batches merged
+/// since), decoded off the async threads, and the ids of those batches.
+async fn load(
+    farm: &Farm,
+    id: Uuid,
+    w: u32,
+    h: u32,
+) -> anyhow::Result<(Box<Film>, Totals, Vec<i64>)> {
+    let stored = farm.merged(id).await?;
+    tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
+        let mut film = Box::new(Film::new(w, h));
+        let mut totals = Totals::default();
+        let mut pending = Vec::new();
+        if let Some((t, sums, batches)) = stored {
+            if !sums.is_empty() || t.batches > 0 {
+                add_sums(&mut film, &sums).context("the stored merged film")?;
+            }
+            totals = t;
+            fold(id, &mut film, &mut totals, &batches)?;
+            pending = batches.iter().map(|b| b.id).collect();
+        }
+        film.set_spp(totals.samples.clamp(0, u32::MAX as i64) as u32);
+        Ok((film, totals, pending))
+    })
+    .await?
+}
+
+/// Reads the film back after a failed merge or checkpoint.
+async fn reload(farm: &Farm, id: Uuid, t: &mut Tracked) -> anyhow::Result<()> {
+    let (film, totals, pending) = load(farm, id, t.film.width, t.film.height).await?;
+    tracing::info!(%id, samples = totals.samples, "merged film read back from the database");
+    (t.film, t.totals, t.pending) = (film, totals, pending);
+    Ok(())
+}
+
+/// Takes the job's done batches and adds them to the film in memory (off
+/// the async threads); how many. Nothing is written: see [`checkpoint`].
+async fn merge(farm: &Farm, id: Uuid, t: &mut Tracked) -> anyhow::Result<usize> {
+    let t0 = Instant::now();
+    let done = farm.take_done(id).await?;
+    t.merged_at = Some(Instant::now());
+    if done.is_empty() {
+        return Ok(0);
+    }
+    let mut film = std::mem::replace(&mut t.film, Box::new(Film::new(1, 1)));
+    let mut totals = t.totals.clone();
+    let (film, totals, done) = tokio::task::spawn_blocking(move || {
+        let r = fold(id, &mut film, &mut totals, &done);
+        (film, totals, r.map(|()| done))
+    })
+    .await?;
+    t.film = film;
+    let done = done?;
+    t.totals = totals;
+    t.pending.extend(done.iter().map(|b| b.id));
+    t.merge_time += t0.elapsed();
+    Ok(done.len())
+}
+
+/// Writes the film to `results` and drops the batches folded into it.
+async fn checkpoint(farm: &Farm, id: Uuid, t: &mut Tracked) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let film = std::mem::replace(&mut t.film, Box::new(Film::new(1, 1)));
+    let (film, bytes) = tokio::task::spawn_blocking(move || {
+        let bytes = encode_sums(&film);
+        (film, bytes)
+    })
+    .await?;
+    t.film = film;
+    farm.checkpoint(id, &t.totals, bytes, &t.pending).await?;
+    t.pending.clear();
+    t.checkpointed_at = Instant::now();
+    t.checkpoint_time += t0.elapsed();
+    Ok(())
 }
 
 async fn fail(farm: &Farm, id: Uuid, code: &str, message: String) -> anyhow::Result<()> {
@@ -286,6 +385,7 @@ async fn publish(state: &AppState, t: &mut Tracked, seconds: f64) {
         Box::new(JobObserver::new(state, &t.live, &t.settings)),
     );
     let pool = state.pool.clone();
+    let t0 = Instant::now();
     let back = tokio::task::spawn_blocking(move || {
         let (film, mut observer) = (film, observer);
         pool.install(|| crate::render::Observer::on_pass(&mut *observer, &p, &film));
@@ -296,6 +396,7 @@ async fn publish(state: &AppState, t: &mut Tracked, seconds: f64) {
         Ok((film, observer)) => {
             t.film = film;
             t.observer = observer;
+            t.publish_time += t0.elapsed();
         }
         Err(e) => tracing::error!(id = %t.live.id, error = %e, "cannot publish a frame"),
     }
@@ -311,6 +412,8 @@ async fn finish(state: &AppState, t: Tracked, end: End, seconds: f64) {
         reclaimed = t.totals.reclaims,
         render_s = t.totals.render_ms as f64 / 1000.0,
         merge_s = t.merge_time.as_secs_f64(),
+        checkpoint_s = t.checkpoint_time.as_secs_f64(),
+        publish_s = t.publish_time.as_secs_f64(),
         "farm job ends"
     );
     let ran = match end {

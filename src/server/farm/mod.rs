@@ -89,6 +89,35 @@ pub fn add_sums(film: &mut Film, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Whether an error is the database being away for a while (a lost,
+/// refused or timed-out connection, a server shutting down or starting),
+/// not something wrong with the request: what the farm waits out with
+/// backoff instead of failing a job.
+pub fn is_transient(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        if c.downcast_ref::<std::io::Error>().is_some() {
+            return true;
+        }
+        let Some(e) = c.downcast_ref::<sqlx::Error>() else {
+            return false;
+        };
+        match e {
+            sqlx::Error::Io(_)
+            | sqlx::Error::Tls(_)
+            | sqlx::Error::PoolTimedOut
+            | sqlx::Error::PoolClosed
+            | sqlx::Error::WorkerCrashed
+            | sqlx::Error::Protocol(_) => true,
+            // Class 08: connection exceptions; 57P01-57P03: the server is
+            // shutting down or starting; 53300: too many connections.
+            sqlx::Error::Database(d) => d.code().is_some_and(|c| {
+                c.starts_with("08") || matches!(&*c, "57P01" | "57P02" | "57P03" | "53300")
+            }),
+            _ => false,
+        }
+    })
+}
+
 /// What a claim got.
 #[derive(Debug)]
 pub enum Claimed {
@@ -153,6 +182,7 @@ pub struct RunningJob {
 /// A done batch, as the coordinator merges it.
 #[derive(sqlx::FromRow)]
 pub struct DoneBatch {
+    pub id: i64,
     pub first: i64,
     pub count: i64,
     pub sums: Option<Vec<u8>>,
@@ -532,57 +562,32 @@ impl Farm {
         ))
     }
 
-    /// Merges the job's done batches into `film` and `totals` and stores
-    /// the result, deleting the batches in the same transaction: a batch
-    /// is in `results` exactly once, whatever stops when. `film` and
-    /// `totals` change only if the transaction commits. Returns how many
-    /// batches were merged.
-    pub async fn merge(
-        &self,
-        job: Uuid,
-        film: &mut Film,
-        totals: &mut Totals,
-    ) -> anyhow::Result<usize> {
-        let mut tx = self.pool.begin().await?;
-        let done: Vec<DoneBatch> = sqlx::query_as(
-            "DELETE FROM batches WHERE job_id = $1 AND status = 'done' \
-             RETURNING first, count, sums, rays, shadow_rays, nan, render_ms, claims",
+    /// Takes the job's done batches for merging, in one statement: they
+    /// are marked `merged` (their sums stay where they are, nothing is
+    /// rewritten) and returned. From then on they are the coordinator's:
+    /// folded into its film in memory, and deleted when a checkpoint
+    /// writes that film to `results` ([`Farm::checkpoint`]). A batch is
+    /// thus either done, merged or in `results`, never two of them.
+    pub async fn take_done(&self, job: Uuid) -> sqlx::Result<Vec<DoneBatch>> {
+        sqlx::query_as(
+            "UPDATE batches SET status = 'merged' WHERE job_id = $1 AND status = 'done' \
+             RETURNING id, first, count, sums, rays, shadow_rays, nan, render_ms, claims",
         )
         .bind(job.to_string())
-        .fetch_all(&mut *tx)
-        .await?;
-        if done.is_empty() {
-            return Ok(0);
-        }
-        let batches = done.len();
-        // Adding and encoding films is CPU work (48 bytes a pixel per
-        // batch): off the async threads, while the transaction waits.
-        let (merged, t, bytes) = {
-            let mut merged = film.clone();
-            let mut t = totals.clone();
-            tokio::task::spawn_blocking(move || -> anyhow::Result<_> {
-                for b in &done {
-                    let sums = b.sums.as_deref().unwrap_or_default();
-                    add_sums(&mut merged, sums).with_context(|| {
-                        format!(
-                            "batch of samples {}..{} of job {job}",
-                            b.first,
-                            b.first + b.count
-                        )
-                    })?;
-                    t.samples += b.count;
-                    t.batches += 1;
-                    t.rays += b.rays;
-                    t.shadow_rays += b.shadow_rays;
-                    t.nan += b.nan;
-                    t.render_ms += b.render_ms;
-                    t.reclaims += (b.claims - 1).max(0);
-                }
-                let bytes = encode_sums(&merged);
-                Ok((merged, t, bytes))
-            })
-            .await??
-        };
+        .fetch_all(&self.pool)
+        .await
+    }
+
+    /// Writes the job's merged film and totals to `results` and deletes
+    /// the merged batches folded into them (`ids`), in one transaction.
+    pub async fn checkpoint(
+        &self,
+        job: Uuid,
+        t: &Totals,
+        sums: Vec<u8>,
+        ids: &[i64],
+    ) -> sqlx::Result<()> {
+        let mut tx = self.pool.begin().await?;
         sqlx::query(
             "INSERT INTO results (job_id, samples, batches, rays, shadow_rays, nan, render_ms, \
              reclaims, sums) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) ON CONFLICT (job_id) DO UPDATE SET \
@@ -598,16 +603,66 @@ impl Farm {
         .bind(t.nan)
         .bind(t.render_ms)
         .bind(t.reclaims)
-        .bind(bytes)
+        .bind(sums)
         .execute(&mut *tx)
         .await?;
-        tx.commit().await?;
-        let mut merged = merged;
-        merged.set_spp(t.samples.clamp(0, u32::MAX as i64) as u32);
-        *film = merged;
-        *totals = t;
-        Ok(batches)
+        sqlx::query("DELETE FROM batches WHERE id = ANY($1) AND status = 'merged'")
+            .bind(ids)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await
     }
+
+    /// A job's merged state as stored: its `results` row plus the batches
+    /// merged since (status `merged`); None when nothing was merged yet.
+    /// What a (re)started coordinator begins from.
+    pub async fn merged(
+        &self,
+        job: Uuid,
+    ) -> sqlx::Result<Option<(Totals, Vec<u8>, Vec<DoneBatch>)>> {
+        let result = self.result(job).await?;
+        let batches: Vec<DoneBatch> = sqlx::query_as(
+            "SELECT id, first, count, sums, rays, shadow_rays, nan, render_ms, claims \
+             FROM batches WHERE job_id = $1 AND status = 'merged' ORDER BY id",
+        )
+        .bind(job.to_string())
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(match result {
+            Some((t, sums)) => Some((t, sums, batches)),
+            None if batches.is_empty() => None,
+            None => Some((Totals::default(), Vec::new(), batches)),
+        })
+    }
+}
+
+/// Adds done batches to a film and its totals (CPU work: call it off the
+/// async threads).
+pub fn fold(
+    job: Uuid,
+    film: &mut Film,
+    t: &mut Totals,
+    batches: &[DoneBatch],
+) -> anyhow::Result<()> {
+    for b in batches {
+        let sums = b.sums.as_deref().unwrap_or_default();
+        add_sums(film, sums).with_context(|| {
+            format!(
+                "batch of samples {}..{} of job {job}",
+                b.first,
+                b.first + b.count
+            )
+        })?;
+        t.samples += b.count;
+        t.batches += 1;
+        t.rays += b.rays;
+        t.shadow_rays += b.shadow_rays;
+        t.nan += b.nan;
+        t.render_ms += b.render_ms;
+        t.reclaims += (b.claims - 1).max(0);
+    }
+    film.set_spp(t.samples.clamp(0, u32::MAX as i64) as u32);
+    Ok(())
 }
 
 #[cfg(test)]

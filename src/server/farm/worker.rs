@@ -114,7 +114,11 @@ pub struct Tally {
     pub samples: AtomicU64,
     pub render_us: AtomicU64,
     pub claim_us: AtomicU64,
+    /// Writing batches back: overlapped with rendering the next batch.
     pub write_us: AtomicU64,
+    /// Waiting for the previous batch's write-back before the next one
+    /// (the part of writing that was not overlapped).
+    pub wait_us: AtomicU64,
 }
 
 impl Tally {
@@ -127,13 +131,14 @@ impl Tally {
     pub fn summary(&self) -> String {
         let s = |c: &AtomicU64| c.load(Ordering::Relaxed) as f64 / 1e6;
         format!(
-            "batches={} lost={} samples={} render_s={:.3} claim_s={:.3} write_s={:.3}",
+            "batches={} lost={} samples={} render_s={:.3} claim_s={:.3} write_s={:.3} wait_s={:.3}",
             self.batches.load(Ordering::Relaxed),
             self.lost.load(Ordering::Relaxed),
             self.samples.load(Ordering::Relaxed),
             s(&self.render_us),
             s(&self.claim_us),
             s(&self.write_us),
+            s(&self.wait_us),
         )
     }
 }
@@ -192,6 +197,7 @@ pub async fn work(
     let mut per_spp: HashMap<Uuid, f64> = HashMap::new();
     let mut wait = Duration::from_millis(100);
     let mut away = false;
+    let mut writing: Option<tokio::task::JoinHandle<()>> = None;
     while !*stop.borrow() {
         let t0 = Instant::now();
         let sizer = Measured {
@@ -215,8 +221,21 @@ pub async fn work(
                         match run_batch(&farm, &pool, &opts, &mut scenes, c, &mut stop, &tally)
                             .await
                         {
-                            Some(secs_per_spp) => {
-                                per_spp.insert(job, secs_per_spp);
+                            Some(done) => {
+                                per_spp.insert(job, done.secs_per_spp);
+                                // One write-back in flight at most: the
+                                // next batch renders while this one goes.
+                                if let Some(p) = writing.take() {
+                                    let t1 = Instant::now();
+                                    let _ = p.await;
+                                    Tally::add(&tally.wait_us, t1.elapsed());
+                                }
+                                writing = Some(tokio::spawn(write_back(
+                                    farm.clone(),
+                                    done,
+                                    stop.clone(),
+                                    tally.clone(),
+                                )));
                             }
                             None => {
                                 scenes.remove(&job);
@@ -245,10 +264,21 @@ pub async fn work(
             }
         }
     }
+    if let Some(p) = writing {
+        let _ = p.await;
+    }
 }
 
-/// Renders one claimed batch and writes it back. Returns the seconds per
-/// sample per pixel it took (None when the job cannot be rendered here or
+/// A rendered batch, to be written back.
+struct Rendered {
+    claim: Claim,
+    sums: Vec<u8>,
+    stats: BatchStats,
+    /// Seconds per sample per pixel it took.
+    secs_per_spp: f64,
+}
+
+/// Renders one claimed batch (None when the job cannot be rendered here or
 /// the batch did not finish).
 async fn run_batch(
     farm: &Farm,
@@ -258,7 +288,7 @@ async fn run_batch(
     c: Claim,
     stop: &mut watch::Receiver<bool>,
     tally: &Tally,
-) -> Option<f64> {
+) -> Option<Rendered> {
     let job = c.job;
     let scene = match scenes.get(&job) {
         Some(s) => s.clone(),
@@ -347,18 +377,30 @@ async fn run_batch(
         return None;
     };
     Tally::add(&tally.render_us, render_time);
+    Some(Rendered {
+        secs_per_spp: render_time.as_secs_f64() / c.count.max(1) as f64,
+        claim: c,
+        sums,
+        stats,
+    })
+}
+
+/// Writes a rendered batch back, retrying with backoff while the database
+/// is away (unless the worker stops meanwhile).
+async fn write_back(farm: Farm, r: Rendered, mut stop: watch::Receiver<bool>, tally: Arc<Tally>) {
+    let c = &r.claim;
     let t0 = Instant::now();
     let mut wait = Duration::from_millis(100);
     let written = loop {
-        match farm.complete(&c, &sums, stats).await {
+        match farm.complete(c, &r.sums, r.stats).await {
             Ok(w) => break w,
             Err(e) if *stop.borrow() => {
                 tracing::warn!(error = %e, "stopping with a batch not written back; it will be rendered again");
-                return None;
+                return;
             }
             Err(e) => {
                 tracing::warn!(error = %e, "cannot write a batch back; retrying");
-                backoff(&mut wait, stop).await;
+                backoff(&mut wait, &mut stop).await;
             }
         }
     };
@@ -373,7 +415,6 @@ async fn run_batch(
         tally.lost.fetch_add(1, Ordering::Relaxed);
         tracing::info!(job = %c.job, first = c.first, count = c.count, "batch no longer ours; dropped");
     }
-    Some(render_time.as_secs_f64() / c.count.max(1) as f64)
 }
 
 enum Failure {

@@ -3,5 +3,6 @@
 
 pub mod http;
 pub mod process;
+pub mod proxy;
 pub mod server;
 pub mod stats;
