@@ -10,9 +10,11 @@
 //!   **claims** a batch in one transaction: a batch whose lease expired (a
 //!   worker died) first, else a new range cut from the job's
 //!   `next_sample`, the job chosen by priority, then the fewest batches in
-//!   flight (so jobs share workers), then age — rows locked with
-//!   `SELECT … FOR UPDATE SKIP LOCKED`, so claimers never wait on each
-//!   other. A batch is sized by the worker to take about `--batch-s`
+//!   flight (so jobs share workers), then age. An expired batch is
+//!   locked with `SELECT … FOR UPDATE SKIP LOCKED` (claimers never wait
+//!   for each other's batches); a job's row is locked waiting (claimers of
+//!   one job take turns cutting ranges from it, a few statements each,
+//!   rather than passing over the job everyone should be on). A batch is sized by the worker to take about `--batch-s`
 //!   seconds on it (its first batch of a job is 1 sample per pixel, to
 //!   measure).
 //! - While it renders it holds a **lease** (`lease_until`, on the
@@ -24,12 +26,19 @@
 //!   marked done, in one statement that holds only if the batch is still
 //!   its own (its claim token): a batch whose lease expired and was
 //!   claimed again is written once, by one of the two.
-//! - The server (`coordinator.rs`) **merges** done batches into the job's
-//!   `results` row, deleting them in the same transaction (so a batch is
-//!   counted once, whatever crashes when), publishes progress, frames and
-//!   events from the merged film, and ends the job. The `results` row
-//!   stays after the job ends: the exact merged sums (48 bytes a pixel),
-//!   from which its images were made.
+//! - While it renders the next batch, the last one is written back (one
+//!   write in flight at most): moving the film costs the render threads
+//!   only the claim.
+//! - The server (`coordinator.rs`) **merges** done batches lazily: one
+//!   statement marks them `merged` and returns them, and they are added
+//!   to the job's film in memory, from which it publishes progress,
+//!   frames and events. Every 10 s, and
+//!   when the job ends, the film is written to the job's `results` row
+//!   and the merged batches folded into it deleted, in one transaction.
+//!   So a batch is done, merged or in `results`, never two of them, and a
+//!   restarted server starts from `results` plus the merged batches. The
+//!   `results` row stays after the job ends: the exact merged sums (48
+//!   bytes a pixel), from which its images were made.
 //!
 //! Time-limited jobs (`spp: null`): batches are issued, each no longer
 //! than the time left, until `started_at + time_limit_s` on the database's
@@ -122,9 +131,6 @@ pub fn is_transient(e: &anyhow::Error) -> bool {
 #[derive(Debug)]
 pub enum Claimed {
     Batch(Claim),
-    /// There is work, but another claimer holds its job's row this
-    /// instant: try again at once.
-    Contended,
     /// Nothing to render now.
     Idle,
 }
@@ -309,7 +315,12 @@ impl Farm {
                 reclaimed: true,
             }));
         }
-        // A new range of the job that should get the next worker.
+        // A new range of the job that should get the next worker. Its row
+        // is locked waiting, not skipped: another claimer holds it only
+        // while it cuts a range (a few statements), and skipping it would
+        // give this worker a lower-priority job for a whole batch. After
+        // the wait the row is checked again, and passed over if it no
+        // longer qualifies.
         #[allow(clippy::type_complexity)]
         let job: Option<(String, String, i64, Option<i64>, Option<i64>, Option<i64>, i64)> =
             sqlx::query_as(&format!(
@@ -318,24 +329,13 @@ impl Farm {
                  ORDER BY j.priority DESC, \
                  (SELECT COUNT(*) FROM batches b WHERE b.job_id = j.id AND b.status = 'claimed') ASC, \
                  j.seq ASC \
-                 LIMIT 1 FOR UPDATE OF j SKIP LOCKED"
+                 LIMIT 1 FOR UPDATE OF j"
             ))
             .fetch_optional(&mut *tx)
             .await?;
         let Some((job, settings, next, target, limit_ms, started, now)) = job else {
-            // Skipped rows are invisible to SKIP LOCKED: tell "nothing to
-            // do" from "another claimer is cutting a batch this instant".
-            let busy: bool = sqlx::query_scalar(&format!(
-                "SELECT EXISTS (SELECT 1 FROM jobs j WHERE {OPEN_JOB})"
-            ))
-            .fetch_one(&mut *tx)
-            .await?;
             tx.commit().await?;
-            return Ok(if busy {
-                Claimed::Contended
-            } else {
-                Claimed::Idle
-            });
+            return Ok(Claimed::Idle);
         };
         let id: Uuid = job.parse().context("stored job id")?;
         let samples_left = target.map(|t| (t - next).max(0) as u64);

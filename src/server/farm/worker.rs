@@ -242,8 +242,6 @@ pub async fn work(
                             }
                         }
                     }
-                    // Another claimer holds the job's row for a moment.
-                    Claimed::Contended => tokio::time::sleep(Duration::from_millis(5)).await,
                     Claimed::Idle => {
                         tokio::select! {
                             _ = tokio::time::sleep(Duration::from_millis(200)) => {}
