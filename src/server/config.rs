@@ -27,6 +27,12 @@ pub struct ServeArgs {
     /// only serves the API and merges their batches).
     #[arg(long, requires = "database")]
     pub no_render: bool,
+    /// With --database: keep a finished job's merged film sums (its
+    /// `results` row, f64, 48 bytes a pixel) instead of deleting them once
+    /// its images are written: for checking a farm's render against a
+    /// one-process one to the last bit.
+    #[arg(long, requires = "database")]
+    pub keep_results: bool,
     #[command(flatten)]
     pub batches: crate::server::BatchArgs,
     /// Jobs rendered at once (they share the worker threads).
@@ -168,6 +174,8 @@ pub struct Config {
     pub database: Option<String>,
     /// With a database: whether this server renders batches too.
     pub render: bool,
+    /// With a database: keep finished jobs' `results` rows.
+    pub keep_results: bool,
     /// How the farm cuts and leases batches.
     pub batches: crate::server::BatchArgs,
     /// Jobs rendered at once; 0 starts no workers (jobs only queue: for
@@ -209,6 +217,7 @@ impl Config {
             data_dir: data_dir.into(),
             database: None,
             render: true,
+            keep_results: false,
             batches: Default::default(),
             concurrency: 1,
             threads: None,
@@ -237,6 +246,7 @@ impl From<&ServeArgs> for Config {
             data_dir: a.data_dir.clone(),
             database: a.database.clone(),
             render: !a.no_render,
+            keep_results: a.keep_results,
             batches: a.batches.clone(),
             concurrency: a.concurrency.max(1),
             threads: a.threads,

@@ -122,7 +122,9 @@ pub async fn start(config: Config) -> anyhow::Result<AppState> {
     let cors = cors::Policy::parse(&config.cors_origins)?;
     let lock = lock_data_dir(&config.data_dir)?;
     let store = match &config.database {
-        Some(url) => store::Store::open_postgres(url, &config.data_dir).await?,
+        Some(url) => {
+            store::Store::open_postgres(url, &config.data_dir, config.keep_results).await?
+        }
         None => store::Store::open(&config.data_dir).await?,
     };
     let db_lock = match store.pg() {

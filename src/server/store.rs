@@ -80,8 +80,8 @@ const ADDED_COLUMNS: &[(&str, &str)] = &[
 /// The same tables in PostgreSQL (64-bit integers where SQLite's INTEGER
 /// is, BOOLEAN for flags), and the farm's: `batches` (a range of sample
 /// indices of a job, claimed under a lease, with its film sums once done),
-/// `results` (a job's merged film sums: what its images are made from;
-/// kept after the job ends),
+/// `results` (a running job's merged film sums, checkpointed: what its
+/// images are made from; deleted when it ends unless `--keep-results`),
 /// `files` (images, reports, uploaded references). `radiant_now_ms()` is
 /// the database's clock: leases and time limits are measured on one clock
 /// whatever the machines' say.
@@ -268,6 +268,9 @@ pub struct Store {
     /// The data folder: SQLite's database and files (PostgreSQL keeps its
     /// files in the database).
     dir: PathBuf,
+    /// PostgreSQL: keep a finished job's `results` row (its merged f64
+    /// film) instead of deleting it with the job's end.
+    keep_results: bool,
 }
 
 /// A job as first stored.
@@ -348,17 +351,24 @@ impl Store {
         Ok(Store {
             db: Db::Sqlite(pool),
             dir: dir.to_path_buf(),
+            keep_results: false,
         })
     }
 
     /// Opens the PostgreSQL store at `url` (creating its tables if
     /// needed); `dir` is the local folder (uploaded assets).
-    pub async fn open_postgres(url: &str, dir: &Path) -> anyhow::Result<Store> {
+    pub async fn open_postgres(url: &str, dir: &Path, keep_results: bool) -> anyhow::Result<Store> {
         let pool = connect_postgres(url, 16, Duration::from_secs(60)).await?;
         Ok(Store {
             db: Db::Postgres(pool),
             dir: dir.to_path_buf(),
+            keep_results,
         })
+    }
+
+    /// Whether finished jobs keep their `results` row (PostgreSQL).
+    pub fn keeps_results(&self) -> bool {
+        self.keep_results
     }
 
     /// The PostgreSQL pool, when the store is PostgreSQL (the farm).
@@ -680,8 +690,9 @@ impl Store {
     }
 
     /// Ends a run: completed, failed or canceled. In PostgreSQL the job's
-    /// batches go in the same transaction (its merged sums stay in
-    /// `results`); a batch still being rendered is refused its write-back.
+    /// batches go in the same transaction, and its merged sums in
+    /// `results` too unless kept (`--keep-results`); a batch still being
+    /// rendered is refused its write-back.
     pub async fn finish(&self, id: Uuid, f: &Finish<'_>) -> anyhow::Result<()> {
         const END: &str = "UPDATE jobs SET status = $1, progress = $2, error_estimate = $3, \
              warnings = $4, error = $5, frames = $6, has_image = $7, finished_at = $8 WHERE id = $9";
@@ -725,6 +736,12 @@ impl Store {
                     .bind(id.to_string())
                     .execute(&mut *tx)
                     .await?;
+                if !self.keep_results {
+                    sqlx::query("DELETE FROM results WHERE job_id = $1")
+                        .bind(id.to_string())
+                        .execute(&mut *tx)
+                        .await?;
+                }
                 tx.commit().await?;
             }
         }

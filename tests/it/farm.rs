@@ -121,7 +121,11 @@ fn cornell(spp: u32, size: u32) -> Value {
 #[ignore = "needs PostgreSQL: set RADIANT_TEST_DATABASE_URL (.ci/run does)"]
 async fn three_workers_merge_to_the_one_process_render() {
     let (url, pool) = fresh_database("merge").await;
-    let server = serve_farm(&url, &temp_dir("farm-merge"), &["--no-render"]);
+    let server = serve_farm(
+        &url,
+        &temp_dir("farm-merge"),
+        &["--no-render", "--keep-results"],
+    );
     let flags = ["--threads", "1", "--batch-spp", "3"];
     let _workers: Vec<Reap> = (0..3)
         .map(|i| worker(&url, &format!("w{i}"), &flags))
@@ -149,7 +153,11 @@ async fn three_workers_merge_to_the_one_process_render() {
 #[ignore = "needs PostgreSQL: set RADIANT_TEST_DATABASE_URL (.ci/run does)"]
 async fn a_worker_killed_mid_batch_loses_only_that_batch() {
     let (url, pool) = fresh_database("kill").await;
-    let server = serve_farm(&url, &temp_dir("farm-kill"), &["--no-render"]);
+    let server = serve_farm(
+        &url,
+        &temp_dir("farm-kill"),
+        &["--no-render", "--keep-results"],
+    );
     // Batches of about a second; a dead worker's lease runs out after one.
     let flags = ["--threads", "1", "--batch-spp", "16", "--lease-s", "1"];
     let mut victim = worker(&url, "victim", &flags);
@@ -183,7 +191,7 @@ async fn a_worker_killed_mid_batch_loses_only_that_batch() {
 async fn a_server_killed_and_started_again_loses_nothing() {
     let (url, pool) = fresh_database("restart").await;
     let dir = temp_dir("farm-restart");
-    let mut server = serve_farm(&url, &dir, &["--no-render"]);
+    let mut server = serve_farm(&url, &dir, &["--no-render", "--keep-results"]);
     let _w = worker(&url, "w", &["--threads", "1", "--batch-spp", "8"]);
     let v = submit(&server.base, &cornell(96, 96)).await;
     let id = v["id"].as_str().unwrap().to_string();
@@ -199,7 +207,7 @@ async fn a_server_killed_and_started_again_loses_nothing() {
     let _ = server.child.0.wait();
     // The worker goes on meanwhile; its batches wait to be merged.
     tokio::time::sleep(Duration::from_millis(500)).await;
-    let server = serve_farm(&url, &dir, &["--no-render"]);
+    let server = serve_farm(&url, &dir, &["--no-render", "--keep-results"]);
     let done = wait_status(&server.base, &id, "completed", Duration::from_secs(180)).await;
     assert_eq!(
         done["attempts"], 1,
@@ -278,7 +286,11 @@ async fn postgres_away_mid_job_and_while_it_ends_fails_nothing() {
     // test can cut; the test itself reads it directly.
     let proxy = Proxy::start(target(&url)).await;
     let via = proxy.url(&url);
-    let server = serve_farm(&via, &temp_dir("farm-away"), &["--no-render"]);
+    let server = serve_farm(
+        &via,
+        &temp_dir("farm-away"),
+        &["--no-render", "--keep-results"],
+    );
     gate_final_images(&pool).await;
     let flags = ["--threads", "1", "--batch-spp", "2"];
     let _w: Vec<Reap> = (0..2)
@@ -380,6 +392,16 @@ async fn small_jobs_share_the_workers_with_a_huge_one_and_an_urgent_job_goes_nex
         "running",
         "the small jobs did not wait for the huge one"
     );
+    // Without --keep-results a finished job leaves no rows behind.
+    let left: i64 = sqlx::query_scalar(
+        "SELECT (SELECT COUNT(*) FROM results WHERE job_id = ANY($1)) \
+         + (SELECT COUNT(*) FROM batches WHERE job_id = ANY($1))",
+    )
+    .bind(&small)
+    .fetch_one(&pool)
+    .await
+    .unwrap();
+    assert_eq!(left, 0, "finished jobs' results and batches are deleted");
     let log: Vec<(i64, String)> = sqlx::query_as("SELECT id, job_id FROM claim_log ORDER BY id")
         .fetch_all(&pool)
         .await

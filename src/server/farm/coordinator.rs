@@ -192,7 +192,9 @@ async fn tick(
                 tracing::warn!(%id, error = format!("{e:#}"), "cannot save progress");
             }
         }
-        let ending = end.is_some();
+        // At the end the film is checkpointed only to be kept: otherwise
+        // the end deletes `results` and the batches anyway.
+        let ending = end.is_some() && state.store.keeps_results();
         if !t.pending.is_empty() && (ending || t.checkpointed_at.elapsed() >= CHECKPOINT_EVERY) {
             if let Err(e) = checkpoint(farm, id, t).await {
                 t.stale = true;

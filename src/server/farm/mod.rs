@@ -32,13 +32,14 @@
 //! - The server (`coordinator.rs`) **merges** done batches lazily: one
 //!   statement marks them `merged` and returns them, and they are added
 //!   to the job's film in memory, from which it publishes progress,
-//!   frames and events. Every 10 s, and
-//!   when the job ends, the film is written to the job's `results` row
+//!   frames and events. Every 10 s (and
+//!   at the end with `--keep-results`) the film is written to the job's `results` row
 //!   and the merged batches folded into it deleted, in one transaction.
 //!   So a batch is done, merged or in `results`, never two of them, and a
 //!   restarted server starts from `results` plus the merged batches. The
-//!   `results` row stays after the job ends: the exact merged sums (48
-//!   bytes a pixel), from which its images were made.
+//!   job's end deletes its batches and its `results` row, unless
+//!   `--keep-results` (then the film is checkpointed at the end and kept:
+//!   the exact merged sums its images were made from).
 //!
 //! Time-limited jobs (`spp: null`): batches are issued, each no longer
 //! than the time left, until `started_at + time_limit_s` on the database's
