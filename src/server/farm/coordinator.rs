@@ -2,23 +2,24 @@
 //! is `worker.rs`), it follows the running jobs in the database.
 //!
 //! Ten times a second it reads the running jobs. For each one it keeps the
-//! merged film in memory (loaded from `results` when it first sees the job,
-//! so a restarted server goes on where the last one stopped), merges the
-//! job's done batches into it (see [`Farm::merge`]), and feeds the merged
-//! film to the same observer a one-machine render reports to: progress,
-//! frames, the series and `/events` come out as they do on one machine.
-//! Then it ends the job when its samples are all merged, its time is spent
-//! with no batch in flight, a cancel was asked for, or a worker could not
-//! build its scene — through the same end as a one-machine render
-//! (final image, report, record).
-//!
-//! Merging writes the whole merged film back (48 bytes a pixel), so it is
-//! done at most every frame interval, and no faster than about 50 MB/s of
-//! film for big images.
+//! merged film in memory (loaded from `results` plus the batches merged
+//! since when it first sees the job, so a restarted server goes on where
+//! the last one stopped), takes the job's done batches at most every frame
+//! interval and adds them in (see [`Farm::take_done`]: nothing is
+//! rewritten per batch), and feeds the merged film to the same observer a
+//! one-machine render reports to: progress, frames, the series and
+//! `/events` come out as they do on one machine. Every 10 s it
+//! checkpoints the film to `results` ([`Farm::checkpoint`]). Then it ends
+//! the job when its samples are all merged, its time is spent with no
+//! batch in flight, a cancel was asked for, or a worker could not build
+//! its scene — through the same end as a one-machine render (final image,
+//! report, record).
 //!
 //! PostgreSQL away: the loop backs off (up to 5 s) and goes on; the jobs
 //! stay running, workers keep their rendered batches until they can write
-//! them.
+//! them. A merge or checkpoint that failed may have committed: the film
+//! is read back from the database before the next one. A job's end waits
+//! for the database too (its files are retried; see `put_end_file`).
 
 use super::{add_sums, encode_sums, fold, Farm, Totals};
 use crate::render::{Film, Progress, Settings};
