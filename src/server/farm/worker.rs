@@ -6,7 +6,10 @@
 //! process's rayon pool (tiles in parallel), so one batch at a time keeps
 //! them all busy. While it renders, a second task renews the lease every
 //! third of it and asks four times a second whether the job still runs
-//! (cancel reaches the render at its next tile).
+//! (cancel reaches the render at its next tile). A rendered batch is
+//! written back by a task of its own while the loop claims and renders
+//! the next one (one write in flight at most: the next write waits for
+//! it), so the render threads wait only for claims.
 //!
 //! PostgreSQL away: claims, renewals and write-backs are retried with
 //! backoff (up to 5 s apart); a batch rendered meanwhile is written once
