@@ -871,6 +871,19 @@ components:
     Sampler:
       type: string
       enum: [independent, stratified, halton, hammersley, sobol]
+    ControlVariate:
+      type: string
+      enum: [none, direct]
+      default: none
+      description: |
+        `direct`: at Lambertian points the unshadowed direct light of the
+        scene's quads, triangles, emitting meshes of up to 64 triangles and
+        spheres wholly above the horizon is added in closed form
+        (ρ/π · Le · its projected solid angle, Lambert's formula for
+        polygons), and light sampling estimates only what occluders take
+        from it, (V − 1)·Le·G/p. Unbiased; no noise where nothing occludes
+        the light. Needs strategy light or mis; other lights and other
+        materials are sampled as without it.
     Settings:
       type: object
       additionalProperties: false
@@ -888,6 +901,7 @@ components:
         rr_depth: {type: [integer, 'null'], minimum: 0, default: 5}
         strategy: {$ref: '#/components/schemas/Strategy'}
         sampler: {$ref: '#/components/schemas/Sampler'}
+        control_variate: {$ref: '#/components/schemas/ControlVariate'}
         seed: {type: integer, minimum: 0, default: 0}
         resolution:
           type: [array, 'null']
@@ -1049,7 +1063,7 @@ components:
     JobReport:
       type: object
       additionalProperties: false
-      required: [job, status, reference, strategy, sampler, efficiency_basis, points, overhead_s]
+      required: [job, status, reference, strategy, sampler, control_variate, efficiency_basis, points, overhead_s]
       properties:
         job: {type: string, format: uuid}
         status: {$ref: '#/components/schemas/Status'}
@@ -1059,6 +1073,7 @@ components:
             - type: 'null'
         strategy: {$ref: '#/components/schemas/Strategy'}
         sampler: {$ref: '#/components/schemas/Sampler'}
+        control_variate: {$ref: '#/components/schemas/ControlVariate'}
         efficiency_basis: {type: string, enum: [true_rel_mse, estimated_rel_mse]}
         points: {type: array, items: {$ref: '#/components/schemas/SeriesPoint'}}
         overhead_s: {type: number, minimum: 0}
@@ -1128,10 +1143,11 @@ components:
     ComparisonRow:
       type: object
       additionalProperties: false
-      required: [strategy, sampler, spp, seconds, samples_per_s, rmse, rel_mse, mae, est_rmse, efficiency, relative]
+      required: [strategy, sampler, control_variate, spp, seconds, samples_per_s, rmse, rel_mse, mae, est_rmse, efficiency, relative]
       properties:
         strategy: {$ref: '#/components/schemas/Strategy'}
         sampler: {$ref: '#/components/schemas/Sampler'}
+        control_variate: {$ref: '#/components/schemas/ControlVariate'}
         spp: {type: integer}
         seconds: {type: number}
         samples_per_s: {type: number}

@@ -7,13 +7,17 @@
 //! match it; one found in the cache; or a MIS + Sobol render made here and
 //! cached. Progress shows as bars on a terminal and as lines elsewhere.
 
-use super::{load_scene, sampler_parser, strategy_parser, validated, PathArgs};
+use super::{
+    control_variate_parser, load_scene, sampler_parser, strategy_parser, validated, PathArgs,
+};
 use crate::render::{
-    self, Film, Image, Observer, PassOptions, Progress, SamplerKind, Scene, Settings, Strategy,
+    self, ControlVariate, Film, Image, Observer, PassOptions, Progress, SamplerKind, Scene,
+    Settings, Strategy,
 };
 use crate::report::ranking::{
     applicable, csv, markdown, rank, reference_settings, rr, text_table, Report, Row,
 };
+use crate::report::series::estimator;
 use crate::report::{EfficiencyBasis, SeriesObserver};
 use crate::scene::SceneSource;
 use anyhow::{bail, Context};
@@ -51,6 +55,10 @@ pub struct CompareArgs {
     /// scene's lights].
     #[arg(long, value_delimiter = ',', value_parser = strategy_parser())]
     pub strategies: Vec<Strategy>,
+    /// Control variates, comma-separated: `none`, `direct` (a row of its own
+    /// for each strategy that samples lights: light and mis).
+    #[arg(long, value_name = "CV", value_delimiter = ',', value_parser = control_variate_parser(), default_value = "none,direct")]
+    pub control_variates: Vec<ControlVariate>,
     /// Samplers, comma-separated [default: all five].
     #[arg(long, value_delimiter = ',', value_parser = sampler_parser())]
     pub samplers: Vec<SamplerKind>,
@@ -374,10 +382,24 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
         (None, Some(n)) => format!("{n} spp per combination"),
         (None, None) => String::from("none"),
     };
-    let combos = strategies.len() * samplers.len();
+    // Each strategy, and each that samples lights again with each control
+    // variate asked for.
+    let estimators: Vec<(Strategy, ControlVariate)> = strategies
+        .iter()
+        .flat_map(|&st| {
+            args.control_variates
+                .iter()
+                .filter(move |&&cv| cv == ControlVariate::None || st.samples_lights())
+                .map(move |&cv| (st, cv))
+        })
+        .collect();
+    if estimators.is_empty() {
+        bail!("no combination to compare: the control variate `direct` needs the light or mis strategy");
+    }
+    let combos = estimators.len() * samplers.len();
     shown.say(&format!(
-        "comparing {combos} combinations ({} strategies × {} samplers), {budget}",
-        strategies.len(),
+        "comparing {combos} combinations ({} estimators × {} samplers), {budget}",
+        estimators.len(),
         samplers.len()
     ));
     let load_before = load1();
@@ -391,12 +413,13 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
     };
     let mut rows = Vec::new();
     let mut all_series = Vec::new();
-    for &strategy in &strategies {
+    for &(strategy, control_variate) in &estimators {
         let mut rate: Option<f64> = None;
         for &sampler in &samplers {
             let mut settings = Settings {
                 strategy,
                 sampler,
+                control_variate,
                 spp: args.spp,
                 time_limit_s: time,
                 ..base.clone()
@@ -423,9 +446,15 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Report> {
                     ));
                 }
             }
-            let label = format!("{}/{}", strategy.name(), sampler.name());
+            let label = format!(
+                "{}/{}",
+                estimator(strategy, control_variate),
+                sampler.name()
+            );
+            let mut series = SeriesObserver::new(strategy, sampler, Some(&reference.image));
+            series.series.control_variate = control_variate;
             let mut watch = Watch {
-                series: SeriesObserver::new(strategy, sampler, Some(&reference.image)),
+                series,
                 bar: pb.as_ref(),
                 label: label.clone(),
             };

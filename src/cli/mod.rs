@@ -5,7 +5,7 @@
 pub mod compare;
 pub mod render;
 
-use crate::render::{SamplerKind, Settings, Strategy};
+use crate::render::{ControlVariate, SamplerKind, Settings, Strategy};
 use crate::scene::{BuildLimits, SceneSource};
 use anyhow::Context;
 use clap::builder::TypedValueParser;
@@ -115,6 +115,12 @@ pub fn strategy_parser() -> impl clap::builder::TypedValueParser<Value = Strateg
 pub fn sampler_parser() -> impl clap::builder::TypedValueParser<Value = SamplerKind> {
     clap::builder::PossibleValuesParser::new(SamplerKind::ALL.map(SamplerKind::name))
         .try_map(|s| s.parse::<SamplerKind>())
+}
+
+/// Parses `--control-variate`: the names, listed in `--help`.
+pub fn control_variate_parser() -> impl clap::builder::TypedValueParser<Value = ControlVariate> {
+    clap::builder::PossibleValuesParser::new(ControlVariate::ALL.map(ControlVariate::name))
+        .try_map(|s| s.parse::<ControlVariate>())
 }
 
 /// The scene an argument names (a file, or a bundled scene), parsed and

@@ -1,7 +1,11 @@
 //! `radiant render`: one image from the command line.
 
-use super::{load_scene, sampler_parser, strategy_parser, validated, PathArgs};
-use crate::render::{self, Film, Observer, PassOptions, Progress, SamplerKind, Settings, Strategy};
+use super::{
+    control_variate_parser, load_scene, sampler_parser, strategy_parser, validated, PathArgs,
+};
+use crate::render::{
+    self, ControlVariate, Film, Observer, PassOptions, Progress, SamplerKind, Settings, Strategy,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -29,6 +33,12 @@ pub struct RenderArgs {
     /// Where samples are placed [default: sobol, or the settings file's].
     #[arg(long, value_parser = sampler_parser())]
     pub sampler: Option<SamplerKind>,
+    /// `direct`: the unshadowed direct light of quads, triangles and spheres
+    /// in closed form at Lambertian points, only what
+    /// occluders take estimated (with --strategy light or mis) [default:
+    /// none, or the settings file's].
+    #[arg(long, value_name = "CV", value_parser = control_variate_parser())]
+    pub control_variate: Option<ControlVariate>,
     /// Stop when the image's estimated relative RMSE (√relMSE) reaches this,
     /// e.g. 0.01; --spp and --time-limit-s stay caps (without --spp or a
     /// settings file, there is no spp cap) [default: none].
@@ -90,6 +100,9 @@ impl RenderArgs {
         }
         if let Some(v) = self.sampler {
             s.sampler = v;
+        }
+        if let Some(v) = self.control_variate {
+            s.control_variate = v;
         }
         if let Some(v) = self.target_error {
             s.target_error = Some(v);
@@ -185,11 +198,12 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
             "lanes": out.lanes,
             "strategy": settings.strategy.name(),
             "sampler": settings.sampler.name(),
+            "control_variate": settings.control_variate.name(),
         });
         println!("{stats}");
     } else {
         println!(
-            "wrote {} ({}×{}, {} spp in {:.1} s, {}; {} + {})",
+            "wrote {} ({}×{}, {} spp in {:.1} s, {}; {} + {}{})",
             args.output.display(),
             snapshot.mean.width,
             snapshot.mean.height,
@@ -197,7 +211,11 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
             p.seconds,
             source.label(),
             settings.strategy.name(),
-            settings.sampler.name()
+            settings.sampler.name(),
+            match settings.control_variate {
+                ControlVariate::None => "",
+                ControlVariate::Direct => " + direct control variate",
+            }
         );
         if let (Some(target), Some(met)) = (settings.target_error, p.target_met) {
             let reached = if met { "reached" } else { "not reached" };

@@ -22,10 +22,12 @@
 //! hemisphere on the side the path arrives from, so two-sided reflectors
 //! seen from behind work too.
 
+use super::control::covers;
 use super::geometry::{max_comp, spawn_origin, Frame, Ray};
+use super::light::LightSample;
 use super::material::Bsdf;
 use super::sampler::{dims, Sampler};
-use super::scene::Scene;
+use super::scene::{Interaction, Scene};
 use super::warp;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -95,6 +97,9 @@ pub struct PathParams {
     pub max_depth: u32,
     /// Russian roulette after this bounce (0-based) and later.
     pub rr_depth: Option<u32>,
+    /// The `direct` control variate at Lambertian vertices (with the light
+    /// and mis strategies only; see [`super::control`]).
+    pub control_variate: bool,
 }
 
 /// Counters a tile keeps while it renders.
@@ -111,6 +116,20 @@ fn hit_weight<const ST: u8>(pdf_dir: f32, pdf_light: impl FnOnce() -> f32) -> f3
         LIGHT => 0.0,
         MIS => warp::power_heuristic(pdf_dir, pdf_light()),
         _ => 1.0,
+    }
+}
+
+/// The shadow ray from `it` to the light sample `ls`.
+#[inline(always)]
+fn shadow_ray(it: &Interaction, ls: &LightSample) -> Ray {
+    let o = spawn_origin(it.p, it.p_err, it.ng, ls.wi);
+    match ls.target {
+        Some(y) => Ray {
+            o,
+            d: y - o,
+            t_max: 1.0,
+        },
+        None => Ray::new(o, ls.wi),
     }
 }
 
@@ -136,6 +155,9 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
     // The ray comes from the camera or a delta bounce: what it finds is
     // counted in full, since no other strategy could have found it.
     let mut specular = true;
+    // The lights whose direct light the previous vertex took in closed form
+    // (bit i: light i): a ray that finds one of them counts nothing.
+    let mut covered = 0u64;
     let mut depth = 0u32;
     loop {
         counters.rays += 1;
@@ -143,6 +165,8 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
             if let Some(env) = lights.environment {
                 let w = if specular {
                     1.0
+                } else if covers(covered, env) {
+                    0.0
                 } else {
                     hit_weight::<ST>(pdf_dir, || {
                         lights.pdf(env, prev_p, ray.d, Vec3::ZERO, Vec3::ZERO)
@@ -159,6 +183,8 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
             if let Some(light) = shape.light {
                 let w = if specular {
                     1.0
+                } else if covers(covered, light) {
+                    0.0
                 } else {
                     hit_weight::<ST>(pdf_dir, || lights.pdf(light, prev_p, ray.d, it.p, it.ng))
                 };
@@ -181,6 +207,18 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
         let wo_l = frame.to_local(wo);
         let delta = bsdf.is_delta();
 
+        // The control variate: at a Lambertian vertex, the unshadowed
+        // direct light of the lights known in closed form is added exactly,
+        // and their light samples below estimate only what occluders take.
+        covered = 0;
+        if (ST == LIGHT || ST == MIS) && params.control_variate && wo_l.z > 0.0 {
+            if let Bsdf::Lambert(lambert) = bsdf {
+                let (e, mask) = lights.closed.unshadowed(it.p, it.ns);
+                l += beta * lambert.albedo * e * std::f32::consts::FRAC_1_PI;
+                covered = mask;
+            }
+        }
+
         // Next-event estimation (never for a delta BSDF: it cannot reflect
         // light from a sampled direction).
         if (ST == LIGHT || ST == MIS) && !delta {
@@ -192,18 +230,23 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                 // The geometric and the shading normal must agree on the
                 // side of the light, or a shading normal would leak light
                 // through the surface.
-                if f != Vec3::ZERO && (ls.wi.dot(it.ng) > 0.0) == (wi_l.z > 0.0) {
-                    let o = spawn_origin(it.p, it.p_err, it.ng, ls.wi);
-                    let shadow = match ls.target {
-                        Some(y) => Ray {
-                            o,
-                            d: y - o,
-                            t_max: 1.0,
-                        },
-                        None => Ray::new(o, ls.wi),
-                    };
+                let agree = (ls.wi.dot(it.ng) > 0.0) == (wi_l.z > 0.0);
+                if covers(covered, ls.light) {
+                    // (V − 1) g: what the closed form counted and this
+                    // sample finds blocked, taken back.
+                    let g = beta * f * ls.li / ls.pdf;
+                    if f != Vec3::ZERO && g.is_finite() {
+                        let blocked = !agree || {
+                            counters.shadow_rays += 1;
+                            scene.occluded(&shadow_ray(&it, &ls), ls.prim)
+                        };
+                        if blocked {
+                            l -= g;
+                        }
+                    }
+                } else if f != Vec3::ZERO && agree {
                     counters.shadow_rays += 1;
-                    if !scene.occluded(&shadow, ls.prim) {
+                    if !scene.occluded(&shadow_ray(&it, &ls), ls.prim) {
                         let w = if ST == MIS && !ls.delta {
                             warp::power_heuristic(ls.pdf, bsdf.pdf(wo_l, wi_l))
                         } else {

@@ -13,6 +13,7 @@
 //! [`Lights::environment_radiance`] the radiance of a ray that escapes.
 
 use super::alias::AliasTable;
+use super::control::ClosedForms;
 use super::envmap::MapLight;
 use super::geometry::{affine_error, barycentric_error, gamma, luminance, spawn_origin, Ray};
 use super::shape::{Disk, Sphere};
@@ -73,6 +74,9 @@ pub struct LightSample {
     /// The primitive the target lies on, which the shadow ray must not test
     /// (see [`crate::render::accel::Accel::occluded`]).
     pub prim: Option<u32>,
+    /// The index of the light in [`Lights::list`] (set by
+    /// [`Lights::sample`]).
+    pub light: u32,
 }
 
 pub struct Lights {
@@ -87,6 +91,9 @@ pub struct Lights {
     pieces: Vec<(u32, u32)>,
     alias: AliasTable,
     pub environment: Option<u32>,
+    /// The lights whose unshadowed light is known in closed form (for the
+    /// `direct` control variate).
+    pub closed: ClosedForms,
 }
 
 impl Lights {
@@ -125,12 +132,14 @@ impl Lights {
             .iter()
             .position(|l| matches!(l, Light::Environment { .. } | Light::EnvironmentMap(_)))
             .map(|i| i as u32);
+        let closed = ClosedForms::new(&list, &power);
         Lights {
             list,
             pmf,
             pieces,
             alias,
             environment,
+            closed,
         }
     }
 
@@ -158,6 +167,7 @@ impl Lights {
         }
         let mut s = self.list[i as usize].sample(p, piece, u)?;
         s.pdf *= sel;
+        s.light = i;
         Some(s)
     }
 
@@ -221,6 +231,7 @@ impl Light {
                     delta: true,
                     target: Some(*lp),
                     prim: None,
+                    light: 0,
                 })
             }
             Light::Environment { radiance } => {
@@ -232,6 +243,7 @@ impl Light {
                     delta: false,
                     target: None,
                     prim: None,
+                    light: 0,
                 })
             }
             Light::EnvironmentMap(map) => {
@@ -243,6 +255,7 @@ impl Light {
                     delta: false,
                     target: None,
                     prim: None,
+                    light: 0,
                 })
             }
             Light::Area { emitter, le } => {
@@ -278,6 +291,7 @@ impl Light {
                     delta: false,
                     target: Some(spawn_origin(y, y_err, ny, -wi)),
                     prim: Some(prim),
+                    light: 0,
                 })
             }
         }
@@ -404,5 +418,6 @@ fn sample_sphere_cone(s: &Sphere, prim: u32, p: Vec3, u: Vec2, le: Vec3) -> Opti
         delta: false,
         target: Some(spawn_origin(y, y_err, ny, -wi)),
         prim: Some(prim),
+        light: 0,
     })
 }

@@ -8,6 +8,7 @@
 pub mod accel;
 pub mod alias;
 pub mod camera;
+pub mod control;
 pub mod envmap;
 pub mod film;
 pub mod geometry;
@@ -24,6 +25,7 @@ pub mod texture;
 mod tile;
 pub mod warp;
 
+pub use control::ControlVariate;
 pub use film::{ErrorEstimate, Film, Image, Snapshot, CHUNK};
 pub use integrator::Strategy;
 pub use sampler::SamplerKind;
@@ -46,6 +48,9 @@ pub struct Settings {
     pub rr_depth: Option<u32>,
     pub strategy: Strategy,
     pub sampler: SamplerKind,
+    /// `direct`: the unshadowed direct light in closed form at Lambertian
+    /// vertices, only the shadowed difference estimated ([`control`]).
+    pub control_variate: ControlVariate,
     pub seed: u64,
     /// `[width, height]`, overriding the camera's.
     pub resolution: Option<[u32; 2]>,
@@ -67,6 +72,7 @@ impl Default for Settings {
             rr_depth: Some(5),
             strategy: Strategy::Mis,
             sampler: SamplerKind::Sobol,
+            control_variate: ControlVariate::None,
             seed: 0,
             resolution: None,
             target_error: None,
@@ -132,6 +138,15 @@ impl Settings {
                 ),
             );
         }
+        if self.control_variate == ControlVariate::Direct && !self.strategy.samples_lights() {
+            return err(
+                "control_variate",
+                format!(
+                    "control_variate \"direct\" estimates the shadowed difference by light sampling: it needs strategy \"light\" or \"mis\", not {:?}",
+                    self.strategy.name()
+                ),
+            );
+        }
         if self.max_depth > MAX_DEPTH_LIMIT {
             return err(
                 "max_depth",
@@ -169,6 +184,12 @@ pub fn warnings(scene: &Scene, settings: &Settings) -> Vec<String> {
             "the scene has {points} point light(s), which only light sampling can reach: strategy {:?} ignores them (use \"light\" or \"mis\")",
             settings.strategy.name()
         ));
+    }
+    if settings.control_variate == ControlVariate::Direct
+        && !scene.lights.is_empty()
+        && scene.lights.closed.is_empty()
+    {
+        out.push("control_variate \"direct\": none of the scene's lights has a closed form (quads, triangles and meshes of up to 64 triangles, spheres): it renders as plain light sampling".to_string());
     }
     if settings.sampler == SamplerKind::Stratified {
         if let (Some(asked), Some(actual)) = (settings.spp, settings.target_spp()) {

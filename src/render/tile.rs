@@ -15,7 +15,9 @@ use super::simd::avx2::Avx2;
 #[cfg(target_arch = "x86_64")]
 use super::simd::avx512::Avx512;
 use super::simd::Simd;
-use super::{material, Film, Lanes, Observer, SamplerKind, Scene, Settings, Strategy, CHUNK};
+use super::{
+    material, ControlVariate, Film, Lanes, Observer, SamplerKind, Scene, Settings, Strategy, CHUNK,
+};
 use glam::Vec2;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -79,6 +81,7 @@ impl<'a> Kernel<'a> {
             params: PathParams {
                 max_depth: settings.max_depth,
                 rr_depth: settings.rr_depth,
+                control_variate: settings.control_variate == ControlVariate::Direct,
             },
             spp_for_sampler: settings.target_spp().unwrap_or(u32::MAX),
             lanes: match (&packet, wide) {

@@ -4,8 +4,8 @@
 //! and text. Pure: no rendering, no files. `radiant compare`
 //! ([`crate::cli::compare`]) and `POST /v1/comparisons` both use it.
 
-use super::series::{Series, SeriesPoint};
-use crate::render::{SamplerKind, Settings, Strategy};
+use super::series::{estimator, Series, SeriesPoint};
+use crate::render::{ControlVariate, SamplerKind, Settings, Strategy};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -15,6 +15,7 @@ use std::path::PathBuf;
 pub struct Row {
     pub strategy: Strategy,
     pub sampler: SamplerKind,
+    pub control_variate: ControlVariate,
     pub spp: u32,
     pub seconds: f64,
     pub samples_per_s: f64,
@@ -38,6 +39,7 @@ impl Row {
         Row {
             strategy: series.strategy,
             sampler: series.sampler,
+            control_variate: series.control_variate,
             spp,
             seconds: last.seconds,
             samples_per_s: last.samples_per_s,
@@ -153,12 +155,12 @@ fn sig(v: f64) -> String {
 /// The table as CSV, best first.
 pub fn csv(r: &Report) -> String {
     let mut s = String::from(
-        "rank,strategy,sampler,spp,seconds,samples_per_s,rmse,rel_mse,mae,est_rmse,efficiency,relative_efficiency\n",
+        "rank,strategy,sampler,spp,seconds,samples_per_s,rmse,rel_mse,mae,est_rmse,efficiency,relative_efficiency,control_variate\n",
     );
     for (i, row) in r.rows.iter().enumerate() {
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.4},{:.0},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.4}",
+            "{},{},{},{},{:.4},{:.0},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.4},{}",
             i + 1,
             row.strategy.name(),
             row.sampler.name(),
@@ -170,7 +172,8 @@ pub fn csv(r: &Report) -> String {
             row.mae,
             row.est_rmse,
             row.efficiency,
-            row.relative
+            row.relative,
+            row.control_variate.name()
         );
     }
     s
@@ -179,7 +182,7 @@ pub fn csv(r: &Report) -> String {
 /// The plain-text table printed on the terminal.
 pub fn text_table(r: &Report) -> String {
     let mut s = format!(
-        "{:>3}  {:<8} {:<11} {:>6} {:>7} {:>10} {:>10} {:>10} {:>11} {:>8}\n",
+        "{:>3}  {:<10} {:<11} {:>6} {:>7} {:>10} {:>10} {:>10} {:>11} {:>8}\n",
         "#",
         "strategy",
         "sampler",
@@ -194,9 +197,9 @@ pub fn text_table(r: &Report) -> String {
     for (i, row) in r.rows.iter().enumerate() {
         let _ = writeln!(
             s,
-            "{:>3}  {:<8} {:<11} {:>6} {:>7.2} {:>9.2}M {:>10} {:>10} {:>11} {:>8.3}",
+            "{:>3}  {:<10} {:<11} {:>6} {:>7.2} {:>9.2}M {:>10} {:>10} {:>11} {:>8.3}",
             i + 1,
-            row.strategy.name(),
+            estimator(row.strategy, row.control_variate),
             row.sampler.name(),
             row.spp,
             row.seconds,
@@ -245,6 +248,12 @@ pub fn markdown(r: &Report, svg_name: &str) -> String {
             "- Under a time budget, stratified and hammersley render a fixed spp computed from the measured rate (e.g. {n})."
         );
     }
+    if r.rows
+        .iter()
+        .any(|x| x.control_variate == ControlVariate::Direct)
+    {
+        s.push_str("- `+cv`: with the direct control variate (`control_variate: direct`): the unshadowed direct light of the scene's quads, triangles and spheres in closed form at Lambertian points, only what occluders take estimated.\n");
+    }
     s.push_str("- \"est. RMSE\" is the render's own estimate from per-pixel variance; it assumes independent samples, so it overstates the error of stratified and QMC samplers.\n\n");
     s.push_str("| # | strategy | sampler | spp | seconds | samples/s | RMSE | relMSE | MAE | est. RMSE | efficiency | relative |\n");
     s.push_str(
@@ -255,7 +264,7 @@ pub fn markdown(r: &Report, svg_name: &str) -> String {
             s,
             "| {} | {} | {} | {} | {:.2} | {:.2} M | {} | {} | {} | {} | {} | {:.3} |",
             i + 1,
-            row.strategy.name(),
+            estimator(row.strategy, row.control_variate),
             row.sampler.name(),
             row.spp,
             row.seconds,

@@ -15,7 +15,7 @@
 
 use super::{true_error, TrueError};
 use crate::render::{
-    ErrorEstimate, Film, Image, Observer, Progress, SamplerKind, Snapshot, Strategy,
+    ControlVariate, ErrorEstimate, Film, Image, Observer, Progress, SamplerKind, Snapshot, Strategy,
 };
 use serde::{Deserialize, Deserializer, Serialize};
 use std::time::Instant;
@@ -71,11 +71,22 @@ pub enum EfficiencyBasis {
     EstimatedRelMse,
 }
 
+/// The name of a strategy with a control variate: `mis`, `mis+cv`.
+pub fn estimator(strategy: Strategy, cv: ControlVariate) -> String {
+    match cv {
+        ControlVariate::None => strategy.name().to_string(),
+        ControlVariate::Direct => format!("{}+cv", strategy.name()),
+    }
+}
+
 /// One render's convergence: a point per pass.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Series {
     pub strategy: Strategy,
     pub sampler: SamplerKind,
+    /// With `direct`, a row of its own beside the plain strategy.
+    #[serde(default)]
+    pub control_variate: ControlVariate,
     pub efficiency_basis: EfficiencyBasis,
     pub points: Vec<SeriesPoint>,
     /// Total seconds spent taking snapshots and computing errors (excluded
@@ -84,9 +95,13 @@ pub struct Series {
 }
 
 impl Series {
-    /// "strategy/sampler".
+    /// "strategy/sampler", "strategy+cv/sampler" with the control variate.
     pub fn label(&self) -> String {
-        format!("{}/{}", self.strategy.name(), self.sampler.name())
+        format!(
+            "{}/{}",
+            estimator(self.strategy, self.control_variate),
+            self.sampler.name()
+        )
     }
     pub fn last(&self) -> Option<&SeriesPoint> {
         self.points.last()
@@ -111,6 +126,7 @@ impl<'a> SeriesObserver<'a> {
             series: Series {
                 strategy,
                 sampler,
+                control_variate: ControlVariate::None,
                 efficiency_basis: if reference.is_some() {
                     EfficiencyBasis::TrueRelMse
                 } else {

@@ -3,6 +3,7 @@
 //! Monte Carlo estimator at a fixed cost per sample).
 
 use super::series::Series;
+use crate::render::{ControlVariate, Strategy};
 use std::fmt::Write;
 
 const W: f64 = 860.0;
@@ -14,6 +15,18 @@ const BOTTOM: f64 = 50.0;
 
 /// One colour per strategy, in [`crate::render::Strategy::ALL`] order.
 const COLORS: [&str; 5] = ["#d62728", "#ff7f0e", "#2ca02c", "#1f77b4", "#9467bd"];
+/// The colours of light and mis with the direct control variate.
+const CV_COLORS: [&str; 2] = ["#17becf", "#e377c2"];
+
+/// The colour of a series: its strategy's, or its own with a control
+/// variate.
+fn color(s: &Series) -> &'static str {
+    match (s.control_variate, s.strategy) {
+        (ControlVariate::Direct, Strategy::Mis) => CV_COLORS[1],
+        (ControlVariate::Direct, _) => CV_COLORS[0],
+        _ => COLORS[s.strategy as usize % 5],
+    }
+}
 /// One dash pattern per sampler, in [`crate::render::SamplerKind::ALL`] order.
 const DASHES: [&str; 5] = ["", "6 3", "2 2", "8 3 2 3", "1 0"];
 const WIDTHS: [f64; 5] = [1.6, 1.6, 1.6, 1.6, 2.6];
@@ -184,7 +197,6 @@ pub fn plot(series: &[Series], title: &str) -> String {
     }
     // The series.
     for (s, p) in series.iter().zip(&pts) {
-        let si = s.strategy as usize;
         let ki = s.sampler as usize;
         if p.is_empty() {
             continue;
@@ -196,7 +208,7 @@ pub fn plot(series: &[Series], title: &str) -> String {
         let _ = writeln!(
             svg,
             r#"<polyline clip-path="url(#plot)" fill="none" stroke="{}" stroke-width="{}" stroke-dasharray="{}" points="{}"><title>{}</title></polyline>"#,
-            COLORS[si % 5],
+            color(s),
             WIDTHS[ki % 5],
             DASHES[ki % 5],
             path.join(" "),
@@ -215,13 +227,12 @@ pub fn plot(series: &[Series], title: &str) -> String {
     );
     ly += 18.0;
     for s in series {
-        let si = s.strategy as usize;
         let ki = s.sampler as usize;
         let _ = writeln!(
             svg,
             r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{}" stroke-width="{}" stroke-dasharray="{}"/><text x="{}" y="{}">{}</text>"#,
             lx + 28.0,
-            COLORS[si % 5],
+            color(s),
             WIDTHS[ki % 5],
             DASHES[ki % 5],
             lx + 34.0,

@@ -120,6 +120,7 @@ pub fn empty_series(view: &JobView) -> Series {
     Series {
         strategy: view.settings.strategy,
         sampler: view.settings.sampler,
+        control_variate: view.settings.control_variate,
         efficiency_basis: if view.reference.is_some() {
             EfficiencyBasis::TrueRelMse
         } else {

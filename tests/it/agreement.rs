@@ -15,7 +15,9 @@
 //! standard errors.
 
 use crate::common::stats::Family;
-use radiant::render::{self, NoObserver, PassOptions, SamplerKind, Settings, Snapshot, Strategy};
+use radiant::render::{
+    self, ControlVariate, NoObserver, PassOptions, SamplerKind, Settings, Snapshot, Strategy,
+};
 use radiant::scene::{self, BuildLimits};
 use serde_json::{json, Value};
 
@@ -203,6 +205,19 @@ fn strategies_agree_on_every_bundled_scene_and_far_from_the_origin() {
                         st.name().to_string(),
                         render(&scene, &settings(st, spp)),
                         block,
+                    ));
+                }
+                // The direct control variate with each strategy it works
+                // with: the same image.
+                for &st in strategies.iter().filter(|s| s.samples_lights()) {
+                    let cv = Settings {
+                        control_variate: ControlVariate::Direct,
+                        ..settings(st, SPP)
+                    };
+                    renders.push((
+                        format!("{} + control variate", st.name()),
+                        render(&scene, &cv),
+                        BLOCK,
                     ));
                 }
                 renders.push((

@@ -129,9 +129,9 @@ fn compare_uses_the_bundled_reference_and_says_so_off_a_terminal() {
         err.contains("using the bundled reference of cornell-box"),
         "{err}"
     );
-    assert!(err.contains("comparing 2 combinations"), "{err}");
+    assert!(err.contains("comparing 4 combinations"), "{err}");
     assert!(
-        err.contains("[2/2] mis/sobol"),
+        err.contains("[4/4] mis+cv/sobol"),
         "progress lines off a terminal: {err}"
     );
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -7,6 +7,7 @@ mod common;
 mod adaptive;
 mod agreement;
 mod cli;
+mod control_variates;
 mod convergence;
 mod dashboard_browser;
 mod envmap;

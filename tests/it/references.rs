@@ -16,7 +16,9 @@
 
 use crate::common::stats;
 
-use radiant::render::{self, NoObserver, PassOptions, SamplerKind, Settings, Strategy};
+use radiant::render::{
+    self, ControlVariate, NoObserver, PassOptions, SamplerKind, Settings, Strategy,
+};
 
 /// A reference image, its sample count, and the per-pixel variance of its
 /// mean when its maker kept one (`NAME.var.exr`).
@@ -42,24 +44,36 @@ fn reference(name: &str) -> Reference {
     }
 }
 
+/// Settings of the references' renders: `max_depth` 7 with roulette from
+/// bounce 4, or direct light only (`max_depth` 1).
+fn settings(max_depth: u32, strategy: Strategy, sampler: SamplerKind, spp: u32) -> Settings {
+    Settings {
+        spp: Some(spp),
+        max_depth,
+        rr_depth: (max_depth > 1).then_some(4),
+        strategy,
+        sampler,
+        seed: 3,
+        ..Settings::default()
+    }
+}
+
 fn check(name: &str, strategy: Strategy, sampler: SamplerKind, spp: u32) {
+    check_against(name, name, &settings(7, strategy, sampler, spp));
+}
+
+/// Bundled scene `scene` rendered with `settings` against reference `name`.
+fn check_against(name: &str, scene: &str, settings: &Settings) {
+    let (strategy, sampler) = (settings.strategy, settings.sampler);
     let Reference {
         image: reference,
         spp: ref_spp,
         variance: ref_variance,
     } = reference(name);
-    let text = radiant::scene::bundled(name).unwrap();
+    let spp = settings.spp.unwrap();
+    let text = radiant::scene::bundled(scene).unwrap();
     let scene = radiant::scene::load_str(text, &Default::default()).unwrap();
-    let settings = Settings {
-        spp: Some(spp),
-        max_depth: 7,
-        rr_depth: Some(4),
-        strategy,
-        sampler,
-        seed: 3,
-        ..Settings::default()
-    };
-    let out = render::render(&scene, &settings, &PassOptions::default(), &mut NoObserver);
+    let out = render::render(&scene, settings, &PassOptions::default(), &mut NoObserver);
     let snap = out.film.snapshot();
     assert_eq!(
         (snap.mean.width, snap.mean.height),
@@ -69,7 +83,12 @@ fn check(name: &str, strategy: Strategy, sampler: SamplerKind, spp: u32) {
     let n = snap.mean.data.len() * 3;
     let z = stats::sidak_z(n, 0.01);
     let scale = 1.0 + spp as f64 / ref_spp as f64;
+    // Pixels with no noise at all (the light seen directly, with direct
+    // light only) differ by the reference's own rounding: a sum of N f32
+    // samples is off by about √N ulps.
+    let rounding = (ref_spp as f64).sqrt() * f32::EPSILON as f64;
     let mut pass = 0usize;
+    let mut worst: Vec<(f64, String)> = Vec::new();
     let (mut sum, mut sum_ref, mut sum_var) = ([0.0f64; 3], [0.0f64; 3], [0.0f64; 3]);
     for (i, ((m, v), r)) in snap
         .mean
@@ -85,8 +104,19 @@ fn check(name: &str, strategy: Strategy, sampler: SamplerKind, spp: u32) {
                 Some(rv) => (v[k] as f64 + rv.data[i][k] as f64).sqrt(),
                 None => (v[k] as f64 * scale).sqrt(),
             };
-            if d <= z * sd + 1e-6 * (r[k] as f64).abs().max(1e-3) {
+            if d <= z * sd + rounding * (r[k] as f64).abs().max(1e-3) {
                 pass += 1;
+            } else {
+                let (x, y) = (i % snap.mean.width as usize, i / snap.mean.width as usize);
+                worst.push((
+                    d / sd,
+                    format!(
+                        "({x}, {y}) channel {k}: {} vs {} (ours ± {:.2e}, both ± {sd:.2e})",
+                        m[k],
+                        r[k],
+                        (v[k] as f64).sqrt()
+                    ),
+                ));
             }
             sum[k] += m[k] as f64;
             sum_ref[k] += r[k] as f64;
@@ -94,10 +124,17 @@ fn check(name: &str, strategy: Strategy, sampler: SamplerKind, spp: u32) {
         }
     }
     let fraction = pass as f64 / n as f64;
+    worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let worst: Vec<String> = worst
+        .iter()
+        .take(8)
+        .map(|(z, s)| format!("  z = {z:.1}: {s}"))
+        .collect();
     assert!(
         fraction >= 0.9975,
-        "{name} {strategy:?}/{sampler:?}: only {:.3}% of pixel channels within {z:.2} standard errors of the reference",
-        100.0 * fraction
+        "{name} {strategy:?}/{sampler:?}: only {:.3}% of pixel channels within {z:.2} standard errors of the reference; worst:\n{}",
+        100.0 * fraction,
+        worst.join("\n")
     );
     // The image means, per channel: their difference over its standard
     // error (the pixels' variances summed), at the Šidák threshold of three.
@@ -152,4 +189,21 @@ fn cornell_sphere_matches_mitsuba_light_independent() {
         SamplerKind::Independent,
         256,
     );
+}
+
+/// The direct control variate at every diffuse vertex of the path; light
+/// sampling with independent samples at 256 spp, for the heavy tails of the
+/// pixels lit only through bounces (as without it).
+#[test]
+fn cornell_box_matches_mitsuba_with_the_control_variate() {
+    for (strategy, sampler, spp) in [
+        (Strategy::Mis, SamplerKind::Sobol, 64),
+        (Strategy::Light, SamplerKind::Independent, 256),
+    ] {
+        let settings = Settings {
+            control_variate: ControlVariate::Direct,
+            ..settings(7, strategy, sampler, spp)
+        };
+        check_against("cornell-box", "cornell-box", &settings);
+    }
 }

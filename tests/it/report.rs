@@ -11,7 +11,9 @@ use crate::common::stats;
 
 use clap::Parser;
 use radiant::cli::compare::{self, CompareArgs};
-use radiant::render::{self, PassOptions, SamplerKind, Settings, Snapshot, Strategy};
+use radiant::render::{
+    self, ControlVariate, PassOptions, SamplerKind, Settings, Snapshot, Strategy,
+};
 use radiant::report::{EfficiencyBasis, SeriesObserver};
 use serde_json::{json, Value};
 
@@ -229,7 +231,18 @@ fn compare_runs_end_to_end_and_writes_its_files() {
     };
     let args = Cmd::parse_from(argv("a")).args;
     let r = compare::run(&args).unwrap();
-    assert_eq!(r.rows.len(), 25);
+    // Five strategies and the two that sample lights again with the
+    // control variate, by five samplers.
+    assert_eq!(r.rows.len(), 35);
+    let with_cv: Vec<_> = r
+        .rows
+        .iter()
+        .filter(|row| row.control_variate == ControlVariate::Direct)
+        .collect();
+    assert_eq!(with_cv.len(), 10);
+    assert!(with_cv
+        .iter()
+        .all(|row| matches!(row.strategy, Strategy::Light | Strategy::Mis)));
     assert!(r.skipped.is_empty());
     assert!(r.reference.contains("cached as"), "{}", r.reference);
     assert!(r
@@ -243,16 +256,18 @@ fn compare_runs_end_to_end_and_writes_its_files() {
         assert!(!text.is_empty(), "{}", p.display());
     }
     let csv = std::fs::read_to_string(dir.join("a/tiny.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 26);
+    assert_eq!(csv.lines().count(), 36);
     assert!(csv.starts_with("rank,strategy,sampler,spp,"));
+    assert_eq!(csv.matches(",direct\n").count(), 10);
     let md = std::fs::read_to_string(dir.join("a/tiny.md")).unwrap();
     assert!(md.contains("| # | strategy | sampler |") && md.contains("(tiny.svg)"));
+    assert!(md.contains("| mis+cv | sobol |"), "{md}");
     let svg = std::fs::read_to_string(dir.join("a/tiny.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-    assert_eq!(svg.matches("<polyline").count(), 25);
+    assert_eq!(svg.matches("<polyline").count(), 35);
     let json: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("a/tiny.json")).unwrap()).unwrap();
-    assert_eq!(json["series"].as_array().unwrap().len(), 25);
+    assert_eq!(json["series"].as_array().unwrap().len(), 35);
 
     // The second run finds the reference in the cache.
     let r2 = compare::run(&Cmd::parse_from(argv("b")).args).unwrap();
@@ -284,7 +299,8 @@ fn compare_skips_strategies_that_cannot_reach_point_lights() {
     .args;
     let r = compare::run(&args).unwrap();
     assert_eq!(r.skipped.len(), 3, "{:?}", r.skipped);
-    assert_eq!(r.rows.len(), 4);
+    // light and mis, each also with the control variate, by two samplers.
+    assert_eq!(r.rows.len(), 8);
     assert!(r
         .rows
         .iter()

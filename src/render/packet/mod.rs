@@ -32,8 +32,8 @@ use super::sampler::{Independent, Sampler, Sobol};
 use super::simd::{Float, Mask, Simd, Uint, V3};
 use super::tile::Kernel;
 use super::warp::lanes as warp;
-use super::SamplerKind;
 use super::{camera::Projection, geometry::Ray, Scene, Settings, CHUNK};
+use super::{ControlVariate, SamplerKind};
 use glam::Vec3;
 
 const COSINE: u8 = Strategy::Cosine.id();
@@ -84,6 +84,7 @@ impl<'a> PacketScene<'a> {
             settings.sampler,
             SamplerKind::Independent | SamplerKind::Sobol
         ) || settings.strategy == Strategy::Uniform
+            || settings.control_variate != ControlVariate::None
             || scene.lights.environment.is_some()
             || scene.accel.has_analytic()
             || scene.tris.iter().any(|t| t.normals.is_some())
