@@ -88,6 +88,15 @@ pub struct SettingsError {
 pub const MAX_DEPTH_LIMIT: u32 = 1024;
 
 impl Settings {
+    /// Whether a render splits each pixel's samples into two independent
+    /// randomizations so that its error estimate is honest: with a
+    /// `target_error` (the render stops on its estimate), for every sampler
+    /// whose samples are not independent. The independent sampler's sample
+    /// variance is already unbiased for its error.
+    pub fn grouped(&self) -> bool {
+        self.target_error.is_some() && self.sampler != SamplerKind::Independent
+    }
+
     /// Checks the settings on their own (limits that depend on the server's
     /// configuration are checked there).
     pub fn validate(&self) -> Result<(), SettingsError> {

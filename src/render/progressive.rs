@@ -78,7 +78,7 @@ pub(super) fn run(
     let cap = settings.target_spp();
     let goal = settings.target_error.map(|e| e * e);
     let adaptive = settings.adaptive && goal.is_some();
-    let mut film = Film::new(kernel.camera.width, kernel.camera.height);
+    let mut film = kernel.film();
     let pixels = film.pixels.len() as f64;
     let start = Instant::now();
     let mut progress = Progress {

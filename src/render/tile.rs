@@ -5,12 +5,12 @@
 //! decided per sample.
 
 use super::camera::Camera;
-use super::film::Accum;
+use super::film::{add_diff, Accum};
 use super::geometry::Ray;
 use super::integrator::{li, Counters, PathParams};
 use super::packet::{self, PacketScene};
 use super::sampler::lanes::{IndependentLanes, LaneSampler, SobolLanes};
-use super::sampler::{dims, Halton, Hammersley, Independent, Sampler, Sobol, Stratified};
+use super::sampler::{dims, randomized_stream, Halton, Hammersley, Independent, Sampler, Sobol, Stratified};
 use super::simd::avx2::Avx2;
 #[cfg(target_arch = "x86_64")]
 use super::simd::avx512::Avx512;
@@ -32,8 +32,10 @@ pub(super) struct PassTotals {
 }
 
 /// Renders samples `s0..s0 + n` of every pixel of chunk `ci` (the pixels
-/// `acc`) and returns the number of samples dropped as non-finite.
-type TileFn = fn(&Kernel, usize, &mut [Accum], u32, u32, &mut Counters) -> u64;
+/// `acc`, and their differences of group sums `diff` when the kernel is
+/// [grouped](Kernel::grouped), else an empty slice) and returns the number
+/// of samples dropped as non-finite.
+type TileFn = fn(&Kernel, usize, &mut [Accum], &mut [[f32; 3]], u32, u32, &mut Counters) -> u64;
 
 pub(super) struct Kernel<'a> {
     pub scene: &'a Scene,
@@ -47,6 +49,12 @@ pub(super) struct Kernel<'a> {
     packet: Option<PacketScene<'a>>,
     /// Paths at a time: 1, 8 or 16.
     lanes: u32,
+    /// Each pixel's samples come from two independent randomizations
+    /// ([`randomized_stream`](super::sampler::randomized_stream)) and the
+    /// film keeps their difference: a target-error render with a sampler
+    /// whose samples are not independent, so that its error estimate is
+    /// honest.
+    pub grouped: bool,
     tile: TileFn,
 }
 
@@ -72,6 +80,13 @@ impl<'a> Kernel<'a> {
             Some(_) => choose_packet(settings, wide),
             None => choose(scene, settings),
         };
+        let grouped = settings.grouped();
+        // A sampler built for a count gets each group's.
+        let spp_for_sampler = match settings.target_spp() {
+            Some(n) if grouped => n.div_ceil(super::sampler::RANDOMIZATIONS),
+            Some(n) => n,
+            None => u32::MAX,
+        };
         Kernel {
             scene,
             camera,
@@ -80,7 +95,8 @@ impl<'a> Kernel<'a> {
                 max_depth: settings.max_depth,
                 rr_depth: settings.rr_depth,
             },
-            spp_for_sampler: settings.target_spp().unwrap_or(u32::MAX),
+            spp_for_sampler,
+            grouped,
             lanes: match (&packet, wide) {
                 (None, _) => 1,
                 (Some(_), false) => 8,
@@ -88,6 +104,15 @@ impl<'a> Kernel<'a> {
             },
             packet,
             tile,
+        }
+    }
+
+    /// An empty film for this kernel (grouped when the kernel is).
+    pub fn film(&self) -> Film {
+        if self.grouped {
+            Film::grouped(self.camera.width, self.camera.height)
+        } else {
+            Film::new(self.camera.width, self.camera.height)
         }
     }
 
@@ -127,27 +152,40 @@ impl<'a> Kernel<'a> {
     ) -> PassTotals {
         let cancel = AtomicBool::new(false);
         let (rays, shadow, nan) = (AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0));
+        if self.grouped && !film.is_grouped() {
+            film.diff = vec![[0.0; 3]; film.pixels.len()];
+        }
         let counts = &mut film.chunk_spp;
-        film.pixels
-            .par_chunks_mut(CHUNK)
-            .zip(counts.par_iter_mut())
-            .enumerate()
-            .for_each(|(ci, (chunk, count))| {
-                let (s0, n) = span(ci, *count);
-                if n == 0 {
-                    return;
-                }
-                if cancel.load(Ordering::Relaxed) || observer.cancelled() {
-                    cancel.store(true, Ordering::Relaxed);
-                    return;
-                }
-                let mut c = Counters::default();
-                let bad = (self.tile)(self, ci, chunk, s0, n, &mut c);
-                *count += n;
-                nan.fetch_add(bad, Ordering::Relaxed);
-                rays.fetch_add(c.rays, Ordering::Relaxed);
-                shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
-            });
+        let work = |ci: usize, chunk: &mut [Accum], diff: &mut [[f32; 3]], count: &mut u32| {
+            let (s0, n) = span(ci, *count);
+            if n == 0 {
+                return;
+            }
+            if cancel.load(Ordering::Relaxed) || observer.cancelled() {
+                cancel.store(true, Ordering::Relaxed);
+                return;
+            }
+            let mut c = Counters::default();
+            let bad = (self.tile)(self, ci, chunk, diff, s0, n, &mut c);
+            *count += n;
+            nan.fetch_add(bad, Ordering::Relaxed);
+            rays.fetch_add(c.rays, Ordering::Relaxed);
+            shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
+        };
+        if self.grouped {
+            film.pixels
+                .par_chunks_mut(CHUNK)
+                .zip(film.diff.par_chunks_mut(CHUNK))
+                .zip(counts.par_iter_mut())
+                .enumerate()
+                .for_each(|(ci, ((chunk, diff), count))| work(ci, chunk, diff, count));
+        } else {
+            film.pixels
+                .par_chunks_mut(CHUNK)
+                .zip(counts.par_iter_mut())
+                .enumerate()
+                .for_each(|(ci, (chunk, count))| work(ci, chunk, &mut [], count));
+        }
         PassTotals {
             rays: rays.into_inner(),
             shadow_rays: shadow.into_inner(),
@@ -228,12 +266,13 @@ fn eight<L: LaneSamplerKind, const ST: u8>(
     k: &Kernel,
     ci: usize,
     acc: &mut [Accum],
+    diff: &mut [[f32; 3]],
     s0: u32,
     n: u32,
     c: &mut Counters,
 ) -> u64 {
     let ps = k.packet.as_ref().expect("a packet kernel has its scene");
-    packet::tile::<Avx2, L::Lanes<Avx2>, ST>(k, ps, ci, acc, s0, n, c)
+    packet::tile::<Avx2, L::Lanes<Avx2>, ST>(k, ps, ci, acc, diff, s0, n, c)
 }
 
 /// Sixteen paths at a time (AVX-512, chosen only where the CPU has it).
@@ -241,6 +280,7 @@ fn sixteen<L: LaneSamplerKind, const ST: u8>(
     k: &Kernel,
     ci: usize,
     acc: &mut [Accum],
+    diff: &mut [[f32; 3]],
     s0: u32,
     n: u32,
     c: &mut Counters,
@@ -252,21 +292,22 @@ fn sixteen<L: LaneSamplerKind, const ST: u8>(
             k: &Kernel,
             ci: usize,
             acc: &mut [Accum],
+            diff: &mut [[f32; 3]],
             s0: u32,
             n: u32,
             c: &mut Counters,
         ) -> u64 {
             let ps = k.packet.as_ref().expect("a packet kernel has its scene");
-            packet::tile::<Avx512, L::Lanes<Avx512>, ST>(k, ps, ci, acc, s0, n, c)
+            packet::tile::<Avx512, L::Lanes<Avx512>, ST>(k, ps, ci, acc, diff, s0, n, c)
         }
         debug_assert!(Lanes::avx512());
         // SAFETY: the kernel chooses sixteen lanes only after
         // `Lanes::avx512()` found the features `run` is compiled for.
-        unsafe { run::<L, ST>(k, ci, acc, s0, n, c) }
+        unsafe { run::<L, ST>(k, ci, acc, diff, s0, n, c) }
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        eight::<L, ST>(k, ci, acc, s0, n, c)
+        eight::<L, ST>(k, ci, acc, diff, s0, n, c)
     }
 }
 
@@ -290,23 +331,33 @@ fn scalar_tile<S: Sampler, const ST: u8, const GENERAL: bool>(
     k: &Kernel,
     ci: usize,
     chunk: &mut [Accum],
+    diff: &mut [[f32; 3]],
     s0: u32,
     n: u32,
     c: &mut Counters,
 ) -> u64 {
     let mut sampler = S::new(k.settings.seed, k.spp_for_sampler);
     let width = k.camera.width;
+    let grouped = k.grouped;
     let mut bad = 0u64;
     for (i, acc) in chunk.iter_mut().enumerate() {
         let pixel = (ci * CHUNK + i) as u32;
         let (px, py) = (pixel % width, pixel / width);
         for s in s0..s0 + n {
-            sampler.start(pixel, s);
+            let (sp, si) = if grouped {
+                randomized_stream(pixel, s)
+            } else {
+                (pixel, s)
+            };
+            sampler.start(sp, si);
             let u = sampler.get2(dims::PIXEL);
             let ray: Ray = k.camera.ray(Vec2::new(px as f32 + u.x, py as f32 + u.y));
             let l = li::<S, ST, GENERAL>(k.scene, ray, &mut sampler, k.params, c);
             if l.is_finite() {
                 acc.add(l);
+                if grouped {
+                    add_diff(&mut diff[i], s, l);
+                }
             } else {
                 bad += 1;
             }

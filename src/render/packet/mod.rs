@@ -22,7 +22,7 @@
 mod flat;
 
 use super::accel::{PrimRef, TriPack};
-use super::film::Accum;
+use super::film::{add_diff, Accum};
 use super::geometry::gamma;
 use super::integrator::{Counters, Strategy};
 use super::light::{Emitter, Light};
@@ -317,11 +317,13 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     ps: &PacketScene,
     ci: usize,
     acc: &mut [Accum],
+    diff: &mut [[f32; 3]],
     s0: u32,
     n: u32,
     c: &mut Counters,
 ) -> u64 {
     let w = S::W;
+    let grouped = k.grouped;
     let all = if w == 32 { u32::MAX } else { (1u32 << w) - 1 };
     let splat = S::F::splat;
     let usplat = S::U::splat;
@@ -365,8 +367,12 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 bits &= bits - 1;
                 p.item[l] = next_item;
                 let px = base_pixel + next_item / n;
-                pixel[l] = px;
-                index[l] = s0 + next_item % n;
+                let s = s0 + next_item % n;
+                (pixel[l], index[l]) = if grouped {
+                    super::sampler::randomized_stream(px, s)
+                } else {
+                    (px, s)
+                };
                 fx[l] = (px % cam.width) as f32;
                 fy[l] = (px / cam.width) as f32;
                 next_item += 1;
@@ -656,7 +662,11 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 bits &= bits - 1;
                 let v = Vec3::new(lx[l], ly[l], lz[l]);
                 if v.is_finite() {
-                    acc[(p.item[l] / n) as usize].add(v);
+                    let i = (p.item[l] / n) as usize;
+                    acc[i].add(v);
+                    if grouped {
+                        add_diff(&mut diff[i], s0 + p.item[l] % n, v);
+                    }
                 } else {
                     bad += 1;
                 }
@@ -689,7 +699,14 @@ mod tests {
         if Lanes::avx512() {
             widths.push(Lanes::Sixteen);
         }
-        for sampler in [SamplerKind::Independent, SamplerKind::Sobol] {
+        // With a target error, Sobol's samples come from two randomizations
+        // and the film keeps their difference (the cap of 4 spp comes
+        // first).
+        for (sampler, target_error) in [
+            (SamplerKind::Independent, None),
+            (SamplerKind::Sobol, None),
+            (SamplerKind::Sobol, Some(1e-6)),
+        ] {
             for strategy in [
                 Strategy::Cosine,
                 Strategy::Bsdf,
@@ -704,6 +721,7 @@ mod tests {
                     sampler,
                     seed: 7,
                     resolution: Some([48, 48]),
+                    target_error,
                     ..Settings::default()
                 };
                 let run = |lanes| {
@@ -721,14 +739,27 @@ mod tests {
                 let scalar = run(Lanes::Scalar);
                 let total: f64 = scalar.pixels.iter().map(|a| a.sum[0]).sum();
                 assert!(total > 0.0, "the Cornell box is lit");
+                assert_eq!(scalar.spp, 4);
+                assert_eq!(scalar.is_grouped(), target_error.is_some());
                 for &lanes in &widths {
                     let packet = run(lanes);
+                    assert_eq!(packet.is_grouped(), target_error.is_some());
                     let mut differ = 0;
-                    for (a, b) in scalar.pixels.iter().zip(&packet.pixels) {
+                    for (i, (a, b)) in scalar.pixels.iter().zip(&packet.pixels).enumerate() {
                         for k in 0..3 {
                             let tol = 1e-12 * a.sum[k].abs().max(1e-30);
                             if (a.sum[k] - b.sum[k]).abs() > tol {
                                 differ += 1;
+                            }
+                            if let (Some(da), Some(db)) = (scalar.diff.get(i), packet.diff.get(i))
+                            {
+                                // f32 sums of 4 non-negative samples in
+                                // another order: each addition rounds by
+                                // at most 2⁻²⁴ of a partial sum ≤ the sum.
+                                let tol = 4.0 * 2f64.powi(-24) * a.sum[k] + 1e-30;
+                                if (da[k] as f64 - db[k] as f64).abs() > tol {
+                                    differ += 1;
+                                }
                             }
                         }
                     }

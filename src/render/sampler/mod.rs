@@ -127,6 +127,24 @@ pub mod dims {
     }
 }
 
+/// Independent randomizations a render with an honest QMC error estimate
+/// splits each pixel's samples into ([`randomized_stream`]).
+pub const RANDOMIZATIONS: u32 = 2;
+
+/// Where sample `index` of `pixel` comes from when a render splits each
+/// pixel's samples into [`RANDOMIZATIONS`] independent randomizations: the
+/// samples alternate between them (group `index % 2`), and group g's j-th
+/// sample is point j of a sequence scrambled for the pixel id
+/// `pixel + g·2³¹` — the samplers hash the pixel id into their scramble
+/// keys, so the two groups are independently scrambled, each the start of
+/// its own well-distributed sequence. Returns (pixel id, index) for
+/// [`Sampler::start`]. Pixel ids are below 2³¹ (the resolution limit is far
+/// lower).
+#[inline(always)]
+pub fn randomized_stream(pixel: u32, index: u32) -> (u32, u32) {
+    (pixel | ((index & 1) << 31), index >> 1)
+}
+
 /// Maps 32 random bits to [0, 1) exactly (24 bits of mantissa).
 #[inline]
 pub fn bits_to_unit(bits: u32) -> f32 {
