@@ -195,8 +195,19 @@ impl Film {
     /// two randomizations ([`grouped_variance`]) for a grouped one. NaN for
     /// a chunk under 2 samples.
     pub fn chunk_rel_variance(&self) -> Vec<f64> {
+        self.chunk_rel_variance_by(self.is_grouped())
+    }
+
+    /// [`Film::chunk_rel_variance`] from the sample variance s² of each
+    /// pixel, as if its samples were independent, even for a grouped film
+    /// (whose pixels' s² has n − 1 degrees of freedom, where the groups'
+    /// spread has one).
+    pub fn chunk_rel_variance_iid(&self) -> Vec<f64> {
+        self.chunk_rel_variance_by(false)
+    }
+
+    fn chunk_rel_variance_by(&self, grouped: bool) -> Vec<f64> {
         use rayon::prelude::*;
-        let grouped = self.is_grouped();
         self.pixels
             .par_chunks(CHUNK)
             .zip(self.chunk_spp.par_iter())

@@ -92,7 +92,9 @@ pub(super) fn run(
     let mut pass_spp = 1u32;
     let mut cancelled = false;
     // The spp of the next checkpoint (uniform passes), or None for none.
-    let first = if adaptive { ADAPTIVE_BASE } else { FIRST_CHECK };
+    // Adaptive renders check uniformly too until every pixel has the base
+    // count (a target the base already meets stops there).
+    let first = FIRST_CHECK;
     let mut check_at: Option<u32> = match (goal, cap) {
         (Some(_), Some(c)) => Some(first.min(c)),
         (Some(_), None) => Some(first),
@@ -159,11 +161,16 @@ pub(super) fn run(
             };
             if met {
                 finished = true;
-            } else if adaptive {
+            } else if adaptive && film.spp >= ADAPTIVE_BASE {
                 alloc = plan_alloc(&film, goal, cap);
                 finished = finished || alloc.is_none();
             } else {
-                check_at = Some(next_check(&conv, &film, goal, cap));
+                let next = next_check(&conv, &film, goal, cap);
+                check_at = Some(if adaptive {
+                    next.min(ADAPTIVE_BASE)
+                } else {
+                    next
+                });
             }
         }
         observer.on_pass(&progress, &film);
@@ -243,7 +250,7 @@ fn next_check(conv: &Convergence, film: &Film, goal: f64, cap: Option<u32>) -> u
 /// relative variances measured so far, the image reaches `goal`. None when
 /// every chunk that needs samples is at the cap.
 fn plan_alloc(film: &Film, goal: f64, cap: Option<u32>) -> Option<Vec<u32>> {
-    let s = film.chunk_rel_variance();
+    let s = allocation_variance(film);
     let chunks = s.len();
     let len: Vec<f64> = (0..chunks).map(|c| film.chunk_len(c) as f64).collect();
     let have: Vec<f64> = film.chunk_spp.iter().map(|&n| n as f64).collect();
@@ -316,6 +323,37 @@ fn plan_alloc(film: &Film, goal: f64, cap: Option<u32>) -> Option<Vec<u32>> {
         }
     }
     alloc.iter().any(|&k| k > 0).then_some(alloc)
+}
+
+/// The chunks' relative variances per sample that allocation plans with.
+/// For a grouped film (a QMC render, whose error is estimated from the
+/// spread of two randomizations, one degree of freedom a pixel) they are
+/// the chunks' iid variances — from n − 1 degrees of freedom a pixel —
+/// scaled by the image's measured ratio of the grouped estimate to the iid
+/// one: deciding where samples go on the estimate the render then stops on
+/// would stop early exactly the chunks whose estimate happens to be low,
+/// and leave the image's estimate low (measured on `small-light`: a true
+/// error 17–21% above the target). The iid variances are precise and
+/// nearly independent of the groups' spread, and the ratio puts them on the
+/// scale of the true error.
+fn allocation_variance(film: &Film) -> Vec<f64> {
+    if !film.is_grouped() {
+        return film.chunk_rel_variance();
+    }
+    let grouped = film.chunk_rel_variance();
+    let iid = film.chunk_rel_variance_iid();
+    let share = |s: &[f64]| -> f64 {
+        s.iter()
+            .zip(&film.chunk_spp)
+            .filter(|(v, _)| v.is_finite())
+            .map(|(v, &n)| v / n as f64)
+            .sum()
+    };
+    let ratio = share(&grouped) / share(&iid);
+    if !(ratio.is_finite() && ratio > 0.0) {
+        return grouped;
+    }
+    iid.into_iter().map(|v| v * ratio).collect()
 }
 
 /// Seconds to the target: the relMSE decays as t^(−a) at the rate measured

@@ -5,10 +5,11 @@
 //! and a bias too small to measure. Adaptive images are the same at any
 //! thread count.
 //!
-//! The independent sampler is used: its per-pixel sample variance is an
-//! unbiased estimate of each pixel's error, which is what the target is
-//! checked against (for QMC samplers it overstates the error, so a target
-//! is met later than needed; see README).
+//! Most tests use the independent sampler, whose per-pixel sample variance
+//! is an unbiased estimate of each pixel's error. A QMC render with a target
+//! splits each pixel's samples into two independent randomizations and
+//! estimates its error from their spread; the last tests check that
+//! estimate against the true error.
 
 use crate::common::server::*;
 use crate::common::stats;
@@ -17,7 +18,7 @@ use radiant::render::{self, Image, NoObserver, PassOptions, SamplerKind, Setting
 use serde_json::json;
 
 /// Tests of this module that take a z threshold.
-const Z_TESTS: usize = 8;
+const Z_TESTS: usize = 18;
 
 fn reference() -> (Image, u32) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/references");
@@ -252,4 +253,178 @@ async fn adaptive_job_shows_error_and_target() {
         err["error"]["path"].as_str().unwrap().contains("adaptive"),
         "{err}"
     );
+}
+
+/// The Mitsuba reference's own relMSE against the exact image: it samples
+/// independently, so it is ours with the independent sampler per sample
+/// over its count (estimated from a short render of ours, whose sample
+/// variance is unbiased for it).
+fn reference_rel_mse(ref_spp: u32) -> f64 {
+    let s = Settings {
+        spp: Some(16),
+        target_error: None,
+        seed: 77,
+        ..settings(1.0, false)
+    };
+    let out = render::render(&cornell(), &s, &PassOptions::default(), &mut NoObserver);
+    out.film.estimated_rel_mse() * 16.0 / ref_spp as f64
+}
+
+/// Per pixel, the mean over channels of a relMSE term: pixels are
+/// independent (each has its own scrambles), channels of one pixel are not.
+fn per_pixel(f: impl Fn(usize, usize) -> f64, pixels: usize) -> Vec<f64> {
+    (0..pixels)
+        .map(|i| (0..3).map(|k| f(i, k)).sum::<f64>() / 3.0)
+        .collect()
+}
+
+fn mean_and_se(t: &[f64]) -> (f64, f64) {
+    let n = t.len() as f64;
+    let m = t.iter().sum::<f64>() / n;
+    let v = t.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (v / n).sqrt())
+}
+
+/// Sobol's error estimate from two independent randomizations is the true
+/// error. The estimate is a mean over P independent pixels of terms
+/// V_p·χ²₁-like (one degree of freedom a pixel and channel: from K groups a
+/// variance estimate has relative spread √(2/(K − 1)), √2 here), so its
+/// standard error is the spread of the per-pixel terms over √P — about
+/// √(2/3P)·(spread of V_p) ≈ 1% on 256². It is compared with the measured
+/// error (x − ref)², whose per-pixel terms come from the same pixels, so
+/// the standard error of the difference is taken from the per-pixel
+/// differences; the reference's own relMSE (0.4% in relative RMSE) is
+/// subtracted. The iid estimate from the same film overstates the error by
+/// many standard errors: the problem the groups solve.
+#[test]
+fn qmc_error_estimate_from_two_randomizations_is_the_true_error() {
+    let (reference, ref_spp) = reference();
+    let ref_rel = reference_rel_mse(ref_spp);
+    let scene = cornell();
+    let z = stats::sidak_z(Z_TESTS, 0.01);
+    for spp in [16u32, 64] {
+        // A target that is never met: the render runs to its cap, grouped.
+        let s = Settings {
+            spp: Some(spp),
+            sampler: SamplerKind::Sobol,
+            ..settings(1e-6, false)
+        };
+        let out = render::render(&scene, &s, &PassOptions::default(), &mut NoObserver);
+        assert!(out.film.is_grouped());
+        assert_eq!(out.film.spp, spp);
+        let snap = out.film.snapshot();
+        let pixels = snap.mean.data.len();
+        let den = |i: usize, k: usize| (snap.mean.data[i][k] as f64).powi(2) + 0.01;
+        let est_terms = per_pixel(|i, k| snap.variance.data[i][k] as f64 / den(i, k), pixels);
+        let true_terms = per_pixel(
+            |i, k| {
+                let r = reference.data[i][k] as f64;
+                (snap.mean.data[i][k] as f64 - r).powi(2) / (r * r + 0.01)
+            },
+            pixels,
+        );
+        let (est, est_se) = mean_and_se(&est_terms);
+        assert!(
+            (est - out.film.estimated_rel_mse()).abs() <= 1e-4 * est,
+            "the snapshot's and the film's estimates agree"
+        );
+        let (measured, _) = mean_and_se(&true_terms);
+        let truth = measured - ref_rel;
+        let diffs: Vec<f64> = est_terms
+            .iter()
+            .zip(&true_terms)
+            .map(|(a, b)| a - b)
+            .collect();
+        let (_, diff_se) = mean_and_se(&diffs);
+        eprintln!(
+            "sobol {spp} spp: estimated rel. RMSE {:.5} (SE of relMSE {est_se:.2e}), true {:.5} (reference's own {:.5} taken off)",
+            est.sqrt(),
+            truth.sqrt(),
+            ref_rel.sqrt()
+        );
+        assert!(
+            (est - truth).abs() <= z * diff_se,
+            "{spp} spp: estimated relMSE {est:.4e}, true {truth:.4e}, SE of the difference {diff_se:.1e}"
+        );
+
+        // The iid estimate the same samples give (sum and sum² per pixel).
+        let n = spp as f64;
+        let iid_terms = per_pixel(
+            |i, k| {
+                let a = &out.film.pixels[i];
+                let m = a.sum[k] / n;
+                let s2 = ((a.sum2[k] - n * m * m) / (n - 1.0)).max(0.0);
+                s2 / n / den(i, k)
+            },
+            pixels,
+        );
+        let diffs: Vec<f64> = iid_terms
+            .iter()
+            .zip(&true_terms)
+            .map(|(a, b)| a - b)
+            .collect();
+        let (over, over_se) = mean_and_se(&diffs);
+        let over = over + ref_rel;
+        eprintln!(
+            "  the iid estimate: rel. RMSE {:.5}",
+            (truth + over).sqrt()
+        );
+        assert!(
+            over > z * over_se,
+            "{spp} spp: the iid estimate overstates Sobol's error (by {over:.2e}, SE {over_se:.1e})"
+        );
+    }
+}
+
+/// A Sobol render to a target stops where its true error is the target
+/// (within the issue's ±20%), and its image mean agrees with the
+/// reference's.
+#[test]
+fn qmc_target_error_is_met_at_the_true_error() {
+    let (reference, ref_spp) = reference();
+    let ref_rel = reference_rel_mse(ref_spp);
+    let scene = cornell();
+    let z = stats::sidak_z(Z_TESTS, 0.01);
+    for adaptive in [false, true] {
+        let target = 0.03;
+        let s = Settings {
+            sampler: SamplerKind::Sobol,
+            ..settings(target, adaptive)
+        };
+        let out = render::render(&scene, &s, &PassOptions::default(), &mut NoObserver);
+        assert_eq!(out.progress.target_met, Some(true));
+        let est = out.film.estimated_rel_mse();
+        assert!(est <= target * target);
+        let snap = out.film.snapshot();
+        let (measured, se) = true_rel_mse(&snap.mean, &reference);
+        let truth = measured - ref_rel;
+        let rel_rmse = truth.sqrt();
+        eprintln!(
+            "sobol to {target} (adaptive {adaptive}): {:.1} spp, estimated {:.4}, true {rel_rmse:.4} (SE of relMSE {se:.1e})",
+            out.progress.mean_spp,
+            est.sqrt()
+        );
+        assert!(
+            (rel_rmse / target - 1.0).abs() <= 0.2,
+            "adaptive {adaptive}: true relative RMSE {rel_rmse:.4} for a target of {target}"
+        );
+        let n = snap.mean.data.len() as f64;
+        for k in 0..3 {
+            let (mut d, mut v) = (0.0f64, 0.0f64);
+            for (i, (m, r)) in snap.mean.data.iter().zip(&reference.data).enumerate() {
+                d += m[k] as f64 - r[k] as f64;
+                let spp = out.film.pixel_spp(i) as f64;
+                // The reference's variance: the iid one scaled by the counts.
+                let a = &out.film.pixels[i];
+                let mk = a.sum[k] / spp;
+                let s2 = ((a.sum2[k] - spp * mk * mk) / (spp - 1.0)).max(0.0);
+                v += snap.variance.data[i][k] as f64 + s2 / ref_spp as f64;
+            }
+            let (bias, se) = (d / n, v.sqrt() / n);
+            assert!(
+                bias.abs() <= z * se,
+                "adaptive {adaptive}, channel {k}: mean error {bias:.2e}, SE {se:.1e}"
+            );
+        }
+    }
 }
