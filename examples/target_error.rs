@@ -5,7 +5,12 @@
 //!
 //! ```text
 //! cargo run --release --example target_error -- SCENE TARGET... [--sampler S] [--seed N]
+//! cargo run --release --example target_error -- SCENE --cost SPP
 //! ```
+//!
+//! `--cost SPP` renders SPP samples a pixel in one sequence and in two
+//! randomizations (as a target-error render does) and prints both true
+//! errors: the price of the honest estimate.
 //!
 //! SCENE `cornell-box` is checked against the bundled Mitsuba reference
 //! (scenes/references, 16 896 spp, 7 bounces); `small-light` (direct light,
@@ -115,8 +120,19 @@ fn reference(name: &str) -> Reference {
 /// The relMSE of `img` against the reference, and its standard error over
 /// the pixels (the pixels' errors are independent).
 fn measured_rel_mse(img: &Image, r: &Image) -> (f64, f64) {
-    let terms: Vec<f64> = img
-        .data
+    mean_and_se(&terms(img, r))
+}
+
+fn mean_and_se(terms: &[f64]) -> (f64, f64) {
+    let n = terms.len() as f64;
+    let mean = terms.iter().sum::<f64>() / n;
+    let var = terms.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// Per pixel, the mean over channels of (x − ref)² / (ref² + 0.01).
+fn terms(img: &Image, r: &Image) -> Vec<f64> {
+    img.data
         .iter()
         .zip(&r.data)
         .map(|(a, b)| {
@@ -128,11 +144,7 @@ fn measured_rel_mse(img: &Image, r: &Image) -> (f64, f64) {
                 .sum::<f64>()
                 / 3.0
         })
-        .collect();
-    let n = terms.len() as f64;
-    let mean = terms.iter().sum::<f64>() / n;
-    let var = terms.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, (var / n).sqrt())
+        .collect()
 }
 
 fn main() {
@@ -141,11 +153,13 @@ fn main() {
     let mut targets = Vec::new();
     let mut sampler = SamplerKind::Sobol;
     let mut seed = 5u64;
+    let mut cost = None;
     let mut it = args[1..].iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--sampler" => sampler = it.next().unwrap().parse().unwrap(),
             "--seed" => seed = it.next().unwrap().parse().unwrap(),
+            "--cost" => cost = Some(it.next().unwrap().parse::<u32>().unwrap()),
             t => targets.push(t.parse::<f64>().expect("a target such as 0.01")),
         }
     }
@@ -157,6 +171,33 @@ fn main() {
         rayon::current_num_threads(),
         r.rel_mse.sqrt()
     );
+    if let Some(spp) = cost {
+        let mut both = Vec::new();
+        for (label, target) in [("one sequence", None), ("two randomizations", Some(1e-9))] {
+            let s = Settings {
+                spp: Some(spp),
+                sampler,
+                seed,
+                target_error: target,
+                ..base(&name)
+            };
+            let out = render::render(&sc, &s, &PassOptions::default(), &mut NoObserver);
+            assert_eq!(out.film.spp, spp);
+            let t = terms(&out.film.mean(), &r.image);
+            let (m, se) = mean_and_se(&t);
+            println!(
+                "{spp} spp, {label}: true relMSE {:.4e} ± {se:.1e}",
+                m - r.rel_mse
+            );
+            both.push(t);
+        }
+        // The same pixels in both: the standard error of the difference
+        // from the per-pixel differences.
+        let d: Vec<f64> = both[1].iter().zip(&both[0]).map(|(a, b)| a - b).collect();
+        let (m, se) = mean_and_se(&d);
+        println!("two randomizations − one sequence: {m:.4e} ± {se:.1e}");
+        return;
+    }
     println!();
     println!("| target | sampling | mean spp | seconds | estimated rel. RMSE | true rel. RMSE (± SE) | true / target | bias of the image mean, R G B (z) |");
     println!("| ---: | --- | ---: | ---: | ---: | ---: | ---: | --- |");

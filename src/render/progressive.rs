@@ -24,7 +24,10 @@
 //! keeps the bias of stopping on a noisy estimate small, and the tests
 //! measure it against a reference. Each chunk continues its own sample
 //! indices, so a QMC sampler's points stay the first of each pixel's
-//! sequence.
+//! sequence. A QMC render's estimate comes from two randomizations (see
+//! [`Film::diff`]); its allocation plans on the chunks' iid variances scaled
+//! to that estimate ([`allocation_variance`]). Until every pixel has the
+//! base count an adaptive render is checked like a uniform one.
 
 use super::tile::{Kernel, PassTotals};
 use super::{Film, Observer, Output, PassOptions, Progress, Settings};

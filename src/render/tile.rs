@@ -10,7 +10,9 @@ use super::geometry::Ray;
 use super::integrator::{li, Counters, PathParams};
 use super::packet::{self, PacketScene};
 use super::sampler::lanes::{IndependentLanes, LaneSampler, SobolLanes};
-use super::sampler::{dims, randomized_stream, Halton, Hammersley, Independent, Sampler, Sobol, Stratified};
+use super::sampler::{
+    dims, randomized_stream, Halton, Hammersley, Independent, Sampler, Sobol, Stratified,
+};
 use super::simd::avx2::Avx2;
 #[cfg(target_arch = "x86_64")]
 use super::simd::avx512::Avx512;

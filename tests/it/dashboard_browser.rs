@@ -549,6 +549,43 @@ async fn the_dashboard_in_a_real_browser() {
     )
     .await;
 
+    // A job to a target error from the form: the server gets the target,
+    // and the job's view shows the error → the target, met at the end.
+    s.type_into("#spp", "4096").await;
+    s.type_into("#size", "32").await;
+    s.type_into("#target-error", "0.05").await;
+    s.click("#submit").await;
+    let tid = s
+        .wait_for(
+            "(() => { const r = document.querySelector('#jobs tr.job'); return r && r.dataset.id !== arguments[0] && r.dataset.id; })()",
+            json!([id]),
+            30,
+            "the target-error job in the table",
+        )
+        .await;
+    let tid = tid.as_str().unwrap().to_string();
+    let job: Value = http
+        .get(format!("{api}/v1/jobs/{tid}"))
+        .bearer_auth(TOKEN)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(job["settings"]["target_error"], 0.05, "{job}");
+    let shown = s
+        .wait_for(
+            "(() => { const t = document.getElementById('v-target').textContent; return t.endsWith('(met)') && t; })()",
+            json!([]),
+            60,
+            "error → target, met",
+        )
+        .await;
+    let shown = shown.as_str().unwrap();
+    assert!(shown.contains(" → 5.00%"), "{shown}");
+    eprintln!("error → target: {shown}");
+
     if let Some(path) = std::env::var_os("RADIANT_DASHBOARD_SCREENSHOT") {
         screenshot(&s, &http, &api, PathBuf::from(path)).await;
     }

@@ -751,8 +751,7 @@ mod tests {
                             if (a.sum[k] - b.sum[k]).abs() > tol {
                                 differ += 1;
                             }
-                            if let (Some(da), Some(db)) = (scalar.diff.get(i), packet.diff.get(i))
-                            {
+                            if let (Some(da), Some(db)) = (scalar.diff.get(i), packet.diff.get(i)) {
                                 // f32 sums of 4 non-negative samples in
                                 // another order: each addition rounds by
                                 // at most 2⁻²⁴ of a partial sum ≤ the sum.

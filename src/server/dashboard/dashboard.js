@@ -66,6 +66,14 @@ const fmt = {
   },
   rmse(e) { return e ? e.rmse.toPrecision(3) : '–'; },
   spp(p) { return p.spp_target ? `${p.spp} / ${p.spp_target}` : `${p.spp}`; },
+  // The estimated relative RMSE now → the job's target, and whether it
+  // was met; '–' for a job without a target.
+  target(p) {
+    if (p.target_error === null || p.target_error === undefined) return '–';
+    const now = (p.error === null || p.error === undefined) ? '…' : `${(100 * p.error).toPrecision(3)}%`;
+    const met = p.target_met ? ' (met)' : '';
+    return `${now} → ${(100 * p.target_error).toPrecision(3)}%${met}`;
+  },
 };
 
 function el(tag, attrs, ...children) {
@@ -298,6 +306,7 @@ function showFacts(job) {
   $('v-elapsed').textContent = fmt.secs(p.elapsed_s);
   $('v-eta').textContent = TERMINAL.has(job.status) ? '–' : fmt.secs(p.eta_s);
   $('v-rmse').textContent = fmt.rmse(job.error_estimate);
+  $('v-target').textContent = fmt.target(p);
   $('v-settings').textContent = `${s.strategy} · ${s.sampler} · ${job.resolution[0]}×${job.resolution[1]} · depth ${s.max_depth}`;
 }
 
@@ -333,6 +342,9 @@ $('submit-form').addEventListener('submit', async (ev) => {
     strategy: $('strategy').value,
     sampler: $('sampler').value,
   };
+  const target = Number($('target-error').value);
+  if ($('target-error').value !== '' && target > 0) settings.target_error = target;
+  if ($('adaptive').checked) settings.adaptive = true;
   const size = Number($('size').value);
   if (size > 0) {
     const o = $('scene').selectedOptions[0];
