@@ -311,6 +311,9 @@ struct Paths<S: Simd> {
 
 /// Samples `s0..s0 + n` of every pixel of chunk `ci` (the pixels `acc`),
 /// `S::W` paths at a time. Returns the samples dropped as non-finite.
+// The tile function's arguments plus the scene it reads: a struct would
+// only rename them.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     k: &Kernel,
