@@ -904,8 +904,12 @@ components:
             Stop when the image's estimated relative RMSE reaches this (e.g.
             0.01): √relMSE, relMSE the mean over pixels and channels of
             var / (mean² + 0.01), var the variance of each pixel's mean
-            estimated from its own samples. spp and time_limit_s stay caps;
-            progress.target_met says whether it was reached.
+            estimated from its own samples: their sample variance over n
+            with the independent sampler; with any other, the spread of
+            two independently scrambled halves of them (the job then
+            samples that way, so the estimate is honest for QMC). spp and
+            time_limit_s stay caps; progress.target_met says whether it
+            was reached.
         adaptive:
           type: boolean
           default: false

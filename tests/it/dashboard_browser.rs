@@ -7,6 +7,8 @@
 //! - the `<img>` of the job's multipart stream shows a lit picture whose
 //!   pixels change over time (read back through a canvas);
 //! - cancel works from the table;
+//! - a job to a target error from the form reaches the server with it, and
+//!   its view shows the error → the target, met at the end;
 //! - from a page on another origin, fetch (with a preflight) and
 //!   EventSource reach the API when that origin is allowed, and are blocked
 //!   by the browser when it is not.
