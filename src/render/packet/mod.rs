@@ -22,7 +22,7 @@
 mod flat;
 
 use super::accel::{PrimRef, TriPack};
-use super::film::Accum;
+use super::film::{add_diff, Accum};
 use super::geometry::gamma;
 use super::integrator::{Counters, Strategy};
 use super::light::{Emitter, Light};
@@ -32,8 +32,8 @@ use super::sampler::{Independent, Sampler, Sobol};
 use super::simd::{Float, Mask, Simd, Uint, V3};
 use super::tile::Kernel;
 use super::warp::lanes as warp;
-use super::SamplerKind;
 use super::{camera::Projection, geometry::Ray, Scene, Settings, CHUNK};
+use super::{ControlVariate, SamplerKind};
 use glam::Vec3;
 
 const COSINE: u8 = Strategy::Cosine.id();
@@ -84,6 +84,7 @@ impl<'a> PacketScene<'a> {
             settings.sampler,
             SamplerKind::Independent | SamplerKind::Sobol
         ) || settings.strategy == Strategy::Uniform
+            || settings.control_variate != ControlVariate::None
             || scene.lights.environment.is_some()
             || scene.accel.has_analytic()
             || scene.tris.iter().any(|t| t.normals.is_some())
@@ -311,17 +312,22 @@ struct Paths<S: Simd> {
 
 /// Samples `s0..s0 + n` of every pixel of chunk `ci` (the pixels `acc`),
 /// `S::W` paths at a time. Returns the samples dropped as non-finite.
+// The tile function's arguments plus the scene it reads: a struct would
+// only rename them.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     k: &Kernel,
     ps: &PacketScene,
     ci: usize,
     acc: &mut [Accum],
+    diff: &mut [[f32; 3]],
     s0: u32,
     n: u32,
     c: &mut Counters,
 ) -> u64 {
     let w = S::W;
+    let grouped = k.grouped;
     let all = if w == 32 { u32::MAX } else { (1u32 << w) - 1 };
     let splat = S::F::splat;
     let usplat = S::U::splat;
@@ -365,8 +371,12 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 bits &= bits - 1;
                 p.item[l] = next_item;
                 let px = base_pixel + next_item / n;
-                pixel[l] = px;
-                index[l] = s0 + next_item % n;
+                let s = s0 + next_item % n;
+                (pixel[l], index[l]) = if grouped {
+                    super::sampler::randomized_stream(px, s)
+                } else {
+                    (px, s)
+                };
                 fx[l] = (px % cam.width) as f32;
                 fy[l] = (px / cam.width) as f32;
                 next_item += 1;
@@ -656,7 +666,11 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 bits &= bits - 1;
                 let v = Vec3::new(lx[l], ly[l], lz[l]);
                 if v.is_finite() {
-                    acc[(p.item[l] / n) as usize].add(v);
+                    let i = (p.item[l] / n) as usize;
+                    acc[i].add(v);
+                    if grouped {
+                        add_diff(&mut diff[i], s0 + p.item[l] % n, v);
+                    }
                 } else {
                     bad += 1;
                 }
@@ -689,7 +703,14 @@ mod tests {
         if Lanes::avx512() {
             widths.push(Lanes::Sixteen);
         }
-        for sampler in [SamplerKind::Independent, SamplerKind::Sobol] {
+        // With a target error, Sobol's samples come from two randomizations
+        // and the film keeps their difference (the cap of 4 spp comes
+        // first).
+        for (sampler, target_error) in [
+            (SamplerKind::Independent, None),
+            (SamplerKind::Sobol, None),
+            (SamplerKind::Sobol, Some(1e-6)),
+        ] {
             for strategy in [
                 Strategy::Cosine,
                 Strategy::Bsdf,
@@ -704,6 +725,7 @@ mod tests {
                     sampler,
                     seed: 7,
                     resolution: Some([48, 48]),
+                    target_error,
                     ..Settings::default()
                 };
                 let run = |lanes| {
@@ -721,14 +743,26 @@ mod tests {
                 let scalar = run(Lanes::Scalar);
                 let total: f64 = scalar.pixels.iter().map(|a| a.sum[0]).sum();
                 assert!(total > 0.0, "the Cornell box is lit");
+                assert_eq!(scalar.spp, 4);
+                assert_eq!(scalar.is_grouped(), target_error.is_some());
                 for &lanes in &widths {
                     let packet = run(lanes);
+                    assert_eq!(packet.is_grouped(), target_error.is_some());
                     let mut differ = 0;
-                    for (a, b) in scalar.pixels.iter().zip(&packet.pixels) {
+                    for (i, (a, b)) in scalar.pixels.iter().zip(&packet.pixels).enumerate() {
                         for k in 0..3 {
                             let tol = 1e-12 * a.sum[k].abs().max(1e-30);
                             if (a.sum[k] - b.sum[k]).abs() > tol {
                                 differ += 1;
+                            }
+                            if let (Some(da), Some(db)) = (scalar.diff.get(i), packet.diff.get(i)) {
+                                // f32 sums of 4 non-negative samples in
+                                // another order: each addition rounds by
+                                // at most 2⁻²⁴ of a partial sum ≤ the sum.
+                                let tol = 4.0 * 2f64.powi(-24) * a.sum[k] + 1e-30;
+                                if (da[k] as f64 - db[k] as f64).abs() > tol {
+                                    differ += 1;
+                                }
                             }
                         }
                     }
