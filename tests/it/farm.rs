@@ -419,12 +419,8 @@ async fn small_jobs_share_the_workers_with_a_huge_one_and_an_urgent_job_goes_nex
         huge_share >= 1,
         "the huge job kept a share of the workers: {window:?}"
     );
-    // An urgent job: every claim from its submission on is its own, but
-    // for at most one per worker already claiming.
-    let mark: i64 = sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) FROM claim_log")
-        .fetch_one(&pool)
-        .await
-        .unwrap();
+    // An urgent job: once its submission has returned, every claim is its
+    // own, but for at most one per worker that was already claiming.
     let urgent = submit(
         &server.base,
         &json!({"scene": "cornell-box", "priority": 5,
@@ -432,6 +428,10 @@ async fn small_jobs_share_the_workers_with_a_huge_one_and_an_urgent_job_goes_nex
     )
     .await;
     let urgent_id = urgent["id"].as_str().unwrap().to_string();
+    let mark: i64 = sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) FROM claim_log")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
     wait_status(
         &server.base,
         &urgent_id,
@@ -439,22 +439,24 @@ async fn small_jobs_share_the_workers_with_a_huge_one_and_an_urgent_job_goes_nex
         Duration::from_secs(60),
     )
     .await;
-    let after: Vec<String> =
-        sqlx::query_scalar("SELECT job_id FROM claim_log WHERE id > $1 ORDER BY id")
-            .bind(mark)
-            .fetch_all(&pool)
-            .await
-            .unwrap();
-    let before_urgent = after.iter().position(|j| *j == urgent_id).unwrap();
+    let log: Vec<(i64, String)> = sqlx::query_as("SELECT id, job_id FROM claim_log ORDER BY id")
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+    let first = log.iter().position(|(_, j)| *j == urgent_id).unwrap();
+    let last = log.iter().rposition(|(_, j)| *j == urgent_id).unwrap();
+    let others_first = log[..first].iter().filter(|(id, _)| *id > mark).count();
     assert!(
-        before_urgent <= 2,
-        "the urgent job's first batch came after {before_urgent} others: {after:?}"
+        others_first <= 2,
+        "after the urgent job's submission, {others_first} other claims came before its first: {log:?}"
     );
-    let urgent_batches = after.iter().filter(|j| **j == urgent_id).count();
-    let urgent_span = after.iter().rposition(|j| *j == urgent_id).unwrap() + 1;
+    let others_between = log[first..=last]
+        .iter()
+        .filter(|(_, j)| *j != urgent_id)
+        .count();
     assert!(
-        urgent_span <= urgent_batches + 2,
-        "other jobs' claims while the urgent one had batches left: {after:?}"
+        others_between <= 2,
+        "{others_between} other claims while the urgent job had batches left: {log:?}"
     );
     assert_eq!(job(&server.base, &huge_id).await["status"], "running");
 }
