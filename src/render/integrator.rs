@@ -162,7 +162,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                 } else {
                     hit_weight::<ST>(pdf_dir, || lights.pdf(light, prev_p, ray.d, it.p, it.ng))
                 };
-                l += beta * shape.emission * w;
+                l += beta * scene.emitted(&it) * w;
             }
         }
         if depth >= params.max_depth {
@@ -177,7 +177,11 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
         if bsdf.one_sided() && !front {
             break; // the back of a one-sided surface is black
         }
-        let frame = Frame::new(it.ns);
+        let frame = Frame::new(if GENERAL {
+            scene.shading_normal(mat, &it)
+        } else {
+            it.ns
+        });
         let wo_l = frame.to_local(wo);
         let delta = bsdf.is_delta();
 
@@ -188,7 +192,16 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
             let u = sampler.get2(dims::light_point(depth));
             if let Some(ls) = lights.sample(it.p, u_sel, u) {
                 let wi_l = frame.to_local(ls.wi);
-                let f = bsdf.eval(wo_l, wi_l);
+                let li = if ls.varying.is_some() {
+                    scene.light_radiance(&ls)
+                } else {
+                    ls.li
+                };
+                let f = if li == Vec3::ZERO {
+                    Vec3::ZERO
+                } else {
+                    bsdf.eval(wo_l, wi_l)
+                };
                 // The geometric and the shading normal must agree on the
                 // side of the light, or a shading normal would leak light
                 // through the surface.
@@ -209,7 +222,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                         } else {
                             1.0
                         };
-                        l += beta * f * ls.li * (w / ls.pdf);
+                        l += beta * f * li * (w / ls.pdf);
                     }
                 }
             }

@@ -45,8 +45,16 @@ pub enum Emitter {
 
 #[derive(Clone, Debug)]
 pub enum Light {
-    /// One-sided area emitter of constant radiance `le`.
-    Area { emitter: Emitter, le: Vec3 },
+    /// One-sided area emitter of radiance `le`, constant unless `varying`
+    /// names the shape whose emissive texture or coverage makes it vary
+    /// over the surface: then `le` is its mean (which only weighs the
+    /// light's choice) and the sample's radiance comes from
+    /// [`crate::render::scene::Scene::light_radiance`] at the point.
+    Area {
+        emitter: Emitter,
+        le: Vec3,
+        varying: Option<u32>,
+    },
     /// Radiant intensity `intensity` (W/sr) at `p`.
     Point { p: Vec3, intensity: Vec3 },
     /// Constant radiance from every direction that escapes the scene.
@@ -73,6 +81,9 @@ pub struct LightSample {
     /// The primitive the target lies on, which the shadow ray must not test
     /// (see [`crate::render::accel::Accel::occluded`]).
     pub prim: Option<u32>,
+    /// For an emitter whose radiance varies over its surface: its shape
+    /// and the barycentrics of the point on the triangle `prim`.
+    pub varying: Option<(u32, Vec2)>,
 }
 
 pub struct Lights {
@@ -191,7 +202,7 @@ impl Lights {
 impl Light {
     fn power(&self, scene_radius: f32) -> f32 {
         match self {
-            Light::Area { emitter, le } => PI * emitter.area() * luminance(*le),
+            Light::Area { emitter, le, .. } => PI * emitter.area() * luminance(*le),
             Light::Point { intensity, .. } => 4.0 * PI * luminance(*intensity),
             Light::Environment { radiance } => {
                 PI * PI * scene_radius * scene_radius * luminance(*radiance)
@@ -221,6 +232,7 @@ impl Light {
                     delta: true,
                     target: Some(*lp),
                     prim: None,
+                    varying: None,
                 })
             }
             Light::Environment { radiance } => {
@@ -232,6 +244,7 @@ impl Light {
                     delta: false,
                     target: None,
                     prim: None,
+                    varying: None,
                 })
             }
             Light::EnvironmentMap(map) => {
@@ -243,9 +256,14 @@ impl Light {
                     delta: false,
                     target: None,
                     prim: None,
+                    varying: None,
                 })
             }
-            Light::Area { emitter, le } => {
+            Light::Area {
+                emitter,
+                le,
+                varying,
+            } => {
                 if let Emitter::Sphere { sphere: s, prim } = emitter {
                     if s.flip && outside(s, p) {
                         // Outside an inward-facing sphere, every point of
@@ -256,7 +274,7 @@ impl Light {
                         return Some(sample);
                     }
                 }
-                let (y, ny, y_err, prim) = emitter.sample_area(piece, u);
+                let (y, ny, y_err, prim, bary) = emitter.sample_area(piece, u);
                 let d = y - p;
                 let dist2 = d.length_squared();
                 if dist2 == 0.0 {
@@ -278,6 +296,7 @@ impl Light {
                     delta: false,
                     target: Some(spawn_origin(y, y_err, ny, -wi)),
                     prim: Some(prim),
+                    varying: varying.map(|s| (s, bary)),
                 })
             }
         }
@@ -323,9 +342,10 @@ impl Emitter {
 
     /// A uniformly distributed point on the emitter (on triangle `piece` of
     /// an emitter of triangles): the point, its front normal, the point's
-    /// error bound and the primitive it is on.
+    /// error bound, the primitive it is on and (on a triangle) its
+    /// barycentrics.
     #[inline]
-    fn sample_area(&self, piece: u32, u: Vec2) -> (Vec3, Vec3, Vec3, u32) {
+    fn sample_area(&self, piece: u32, u: Vec2) -> (Vec3, Vec3, Vec3, u32, Vec2) {
         match self {
             Emitter::Triangles {
                 tris,
@@ -338,18 +358,30 @@ impl Emitter {
                 let b = warp::uniform_triangle(u);
                 let b0 = 1.0 - b.x - b.y;
                 let y = t[0] * b0 + t[1] * b.x + t[2] * b.y;
-                (y, normals[i], barycentric_error(t, b0, b.x, b.y), prims[i])
+                (
+                    y,
+                    normals[i],
+                    barycentric_error(t, b0, b.x, b.y),
+                    prims[i],
+                    b,
+                )
             }
             Emitter::Sphere { sphere: s, prim } => {
                 let n = warp::uniform_sphere(u);
                 let y = s.center + n * s.radius;
                 let err = (s.center.abs() + (n * s.radius).abs()) * gamma(5);
-                (y, if s.flip { -n } else { n }, err, *prim)
+                (y, if s.flip { -n } else { n }, err, *prim, Vec2::ZERO)
             }
             Emitter::Disk { disk: d, prim } => {
                 let l = warp::concentric_disk(u);
                 let local = Vec3::new(l.x, l.y, 0.0);
-                (d.point(l), d.n, affine_error(&d.to_world, local), *prim)
+                (
+                    d.point(l),
+                    d.n,
+                    affine_error(&d.to_world, local),
+                    *prim,
+                    Vec2::ZERO,
+                )
             }
         }
     }
@@ -404,5 +436,6 @@ fn sample_sphere_cone(s: &Sphere, prim: u32, p: Vec3, u: Vec2, le: Vec3) -> Opti
         delta: false,
         target: Some(spawn_origin(y, y_err, ny, -wi)),
         prim: Some(prim),
+        varying: None,
     })
 }

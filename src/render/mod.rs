@@ -158,8 +158,10 @@ impl Settings {
 
 /// What a user should know before trusting the image of `scene` rendered
 /// with `settings`: light the strategy cannot reach, a scene with no light.
+/// First, what the scene's files hold that radiant does not model (a glTF
+/// extension, vertex colours, skins, ...), each named.
 pub fn warnings(scene: &Scene, settings: &Settings) -> Vec<String> {
-    let mut out = Vec::new();
+    let mut out = scene.warnings.clone();
     if scene.lights.is_empty() {
         out.push("the scene has no light sources or emitters: the image is black".to_string());
     }

@@ -10,11 +10,11 @@ use crate::render::accel::{Accel, Prim};
 use crate::render::camera::{Camera, Projection};
 use crate::render::envmap::{EnvMap, MapLight};
 use crate::render::light::{Emitter, Light, Lights};
-use crate::render::material::{Bsdf, Fresnel, Material, ALPHA_MIN};
+use crate::render::material::{AlphaMode, Bsdf, Fresnel, Material, TexRef, ALPHA_MIN};
 use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
 use crate::render::texture::Texture;
-use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3};
+use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3, Vec4};
 use std::sync::Arc;
 
 /// Limits on what a scene may ask for, and where its files may be.
@@ -74,6 +74,7 @@ struct Builder {
     disk_shape: Vec<u32>,
     shapes: Vec<Shape>,
     lights: Vec<Light>,
+    warnings: Vec<String>,
     lo: DVec3,
     hi: DVec3,
 }
@@ -136,41 +137,51 @@ impl Builder {
         kept
     }
 
-    /// Adds a shape, an area light when it emits and has area; returns
-    /// its index.
+    /// Adds a shape, an area light when it emits and has area.
     fn push_shape(&mut self, material: Option<u32>, emission: Vec3, emitter: Option<Emitter>) {
-        let light = match emitter {
-            Some(emitter) if emission != Vec3::ZERO => {
+        self.push_shape_varying(Shape::new(material, None, emission), Vec3::ONE, emitter)
+    }
+
+    /// Adds `shape` (its `light` filled here), an area light when it emits
+    /// and has area. `mean` is the mean its emissive texture and coverage
+    /// multiply its emission by: what weighs the light's choice.
+    fn push_shape_varying(&mut self, mut shape: Shape, mean: Vec3, emitter: Option<Emitter>) {
+        let varying = shape.emission_texture.is_some()
+            || shape
+                .material
+                .is_some_and(|m| self.materials[m as usize].alpha_mode != AlphaMode::Opaque);
+        let index = self.shapes.len() as u32;
+        shape.light = match emitter {
+            Some(emitter) if shape.emission != Vec3::ZERO => {
                 self.lights.push(Light::Area {
                     emitter,
-                    le: emission,
+                    le: shape.emission * mean,
+                    varying: varying.then_some(index),
                 });
                 Some(self.lights.len() as u32 - 1)
             }
             _ => None,
         };
-        self.shapes.push(Shape {
-            material,
-            light,
-            emission: if light.is_some() {
-                emission
-            } else {
-                Vec3::ZERO
-            },
-        });
+        if shape.light.is_none() {
+            shape.emission = Vec3::ZERO;
+            shape.emission_texture = None;
+        }
+        self.shapes.push(shape);
     }
 
     /// Adds the meshes of a glTF file as shapes: one per material, so each
     /// emissive material is one light. `material`/`emission` given on the
-    /// shape replace the file's.
+    /// shape replace the file's (and with them its textures).
     fn add_gltf(
         &mut self,
         imp: super::gltf::Import,
         material: Option<u32>,
         emission: Option<Vec3>,
     ) {
+        use crate::render::texture::Encoding;
         let tex_base = self.textures.len() as u32;
         self.textures.extend(imp.textures);
+        self.warnings.extend(imp.warnings);
         let mut by_material: Vec<Vec<super::gltf::Mesh>> = vec![Vec::new(); imp.materials.len()];
         for m in imp.meshes {
             let k = m.material;
@@ -180,14 +191,27 @@ impl Builder {
             if meshes.is_empty() {
                 continue;
             }
-            let textured = material.is_none() && gm.base_color_texture.is_some();
+            let own = material.is_none();
             let mat = material.unwrap_or_else(|| {
-                self.materials.push(Material {
-                    bsdf: super::gltf::bsdf(gm),
-                    texture: gm.base_color_texture.map(|t| tex_base + t as u32),
-                });
+                self.materials.push(super::gltf::material(gm, tex_base));
                 self.materials.len() as u32 - 1
             });
+            let emission_texture =
+                gm.emissive_texture
+                    .filter(|_| emission.is_none())
+                    .map(|t| TexRef {
+                        texture: tex_base + t.texture as u32,
+                        set: t.set,
+                        transform: t.transform,
+                    });
+            // The texture data its vertices keep: the sets its own textures
+            // use, and tangents for a normal map.
+            let sets: u8 = if own || emission_texture.is_some() {
+                gm.uv_sets().max().map_or(0, |m| m + 1)
+            } else {
+                0
+            };
+            let want_tangents = own && gm.normal_texture.is_some() && sets > 0;
             let shape = self.shapes.len() as u32;
             let mut kept = Vec::new();
             for mesh in meshes {
@@ -196,11 +220,22 @@ impl Builder {
                     self.normals.extend_from_slice(n);
                 }
                 let ubase = self.uvs.len() as u32;
-                let uvs = mesh.uvs.as_ref().filter(|_| textured);
-                if let Some(u) = uvs {
-                    self.uvs.extend_from_slice(u);
+                let stride = sets as u32 + 2 * want_tangents as u32;
+                let has_uv = sets > 0 && mesh.uvs.iter().any(Option::is_some);
+                if has_uv {
+                    for i in 0..mesh.positions.len() {
+                        for s in 0..sets as usize {
+                            self.uvs
+                                .push(mesh.uvs[s].as_ref().map_or(Vec2::ZERO, |u| u[i]));
+                        }
+                        if want_tangents {
+                            let t = mesh.tangents.as_ref().map_or(Vec4::ZERO, |t| t[i]);
+                            self.uvs.push(Vec2::new(t.x, t.y));
+                            self.uvs.push(Vec2::new(t.z, t.w));
+                        }
+                    }
                 }
-                let (has_n, has_uv) = (mesh.normals.is_some(), uvs.is_some());
+                let has_n = mesh.normals.is_some();
                 let pos = &mesh.positions;
                 kept.extend(self.add_triangles_uv(
                     shape,
@@ -209,13 +244,29 @@ impl Builder {
                             t.map(|i| pos[i as usize]),
                             None,
                             has_n.then(|| t.map(|i| nbase + i)),
-                            has_uv.then(|| t.map(|i| ubase + i)),
+                            has_uv.then(|| t.map(|i| ubase + i * stride)),
                         )
                     }),
                 ));
             }
             let le = emission.unwrap_or(Vec3::from(gm.emission));
-            self.push_shape(Some(mat), le, emitter_from_triangles(kept));
+            // The mean the texture and the coverage multiply the emission
+            // by, over the texture's texels: only the light's choice
+            // depends on it.
+            let mut mean = emission_texture.map_or(Vec3::ONE, |t| {
+                self.textures[t.texture as usize]
+                    .image
+                    .mean(Encoding::Srgb)
+                    .truncate()
+            });
+            if own && gm.alpha_mode != AlphaMode::Opaque {
+                mean *= gm.alpha;
+            }
+            let mut sh = Shape::new(Some(mat), None, le);
+            sh.emission_texture = emission_texture;
+            sh.uv_sets = sets;
+            sh.tangents = want_tangents;
+            self.push_shape_varying(sh, mean, emitter_from_triangles(kept));
         }
     }
 }
@@ -458,6 +509,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
         disk_shape: Vec::new(),
         shapes: Vec::new(),
         lights: Vec::new(),
+        warnings: Vec::new(),
         lo: DVec3::splat(f64::INFINITY),
         hi: DVec3::splat(f64::NEG_INFINITY),
     };
@@ -647,7 +699,14 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
 
     let lights = Lights::new(b.lights, radius.max(f32::MIN_POSITIVE));
     let accel = Accel::build(b.prims, b.spheres, b.disks);
+    let cutouts = b
+        .shapes
+        .iter()
+        .filter_map(|s| s.material)
+        .any(|m| b.materials[m as usize].alpha_mode != AlphaMode::Opaque);
     Ok(Scene {
+        cutouts,
+        warnings: b.warnings,
         camera,
         materials: b.materials,
         textures: b.textures,

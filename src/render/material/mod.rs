@@ -50,6 +50,7 @@ pub use lambert::Lambert;
 pub use mirror::Mirror;
 pub use principled::Principled;
 
+use crate::render::texture::UvTransform;
 use glam::{Vec2, Vec3};
 
 /// Smallest GGX α (α = roughness²) of a rough lobe: below it the lobe is too
@@ -233,37 +234,106 @@ impl Bsdf {
     }
 }
 
-/// A material as a scene holds it: a BSDF, and the colour texture (an index
-/// into the scene's textures) its colour is multiplied by, if any.
+/// A texture as one channel of a material uses it: the texture (an index
+/// into the scene's textures), the texture-coordinate set (0 or 1) and
+/// glTF's `KHR_texture_transform`, if any.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TexRef {
+    pub texture: u32,
+    pub set: u8,
+    pub transform: Option<UvTransform>,
+}
+
+impl TexRef {
+    /// Texture `texture` on set 0, untransformed.
+    pub fn plain(texture: u32) -> Self {
+        TexRef {
+            texture,
+            set: 0,
+            transform: None,
+        }
+    }
+}
+
+/// glTF's `alphaMode`: how the coverage α (the base colour's alpha ×
+/// its texture's) decides whether a ray hits the surface at all.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AlphaMode {
+    /// Every hit is a hit.
+    Opaque,
+    /// A hit where α < cutoff is no hit (a cut-out), for every ray.
+    Mask { cutoff: f32 },
+    /// A hit is kept with probability α (stochastic transparency).
+    Blend,
+}
+
+/// A material as a scene holds it: a BSDF and, for glTF materials, the
+/// textures that vary it over the surface:
+///
+/// - `texture`: the colour texture (sRGB) its colour is multiplied by (a
+///   diffuse albedo, a principled base colour); its alpha multiplies
+///   `alpha` into the coverage;
+/// - `metal_rough`: glTF's metallic-roughness texture (linear; blue ×
+///   metallic factor, green × roughness factor, the factors held here);
+/// - `normal`: a tangent-space normal map and its `scale`;
+/// - `alpha_mode` and `alpha` (the base colour factor's alpha).
+///
+/// [`crate::render::scene::Scene::bsdf_at`] is the one place these
+/// textures meet the BSDF.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Material {
     pub bsdf: Bsdf,
-    pub texture: Option<u32>,
+    pub texture: Option<TexRef>,
+    pub metal_rough: Option<(TexRef, f32, f32)>,
+    pub normal: Option<(TexRef, f32)>,
+    pub alpha_mode: AlphaMode,
+    pub alpha: f32,
 }
 
 impl Material {
-    /// An untextured material.
+    /// An untextured, opaque material.
     pub fn new(bsdf: Bsdf) -> Self {
         Material {
             bsdf,
             texture: None,
+            metal_rough: None,
+            normal: None,
+            alpha_mode: AlphaMode::Opaque,
+            alpha: 1.0,
         }
     }
 
-    /// The BSDF at a hit whose texture lookup gave `texel` (see
-    /// `Scene::bsdf_at`).
+    /// The BSDF at a hit where the colour texture gave `colour` (linear
+    /// RGB) and the metallic-roughness texture `mr` (linear, G roughness,
+    /// B metallic), each when the material has that texture.
     #[inline(always)]
-    pub fn bsdf(&self, texel: Vec3) -> Bsdf {
-        match self.texture {
+    pub fn bsdf(&self, colour: Option<Vec3>, mr: Option<Vec3>) -> Bsdf {
+        let mut b = match colour {
             None => self.bsdf,
-            Some(_) => self.bsdf.tinted(texel),
+            Some(k) => self.bsdf.tinted(k),
+        };
+        if let (Some(t), Some((_, metallic, roughness)), Bsdf::Principled(p)) =
+            (mr, self.metal_rough, &mut b)
+        {
+            p.metallic = (metallic * t.z).clamp(0.0, 1.0);
+            let r = (roughness * t.y).clamp(0.0, 1.0);
+            p.alpha = (r * r).max(ALPHA_MIN);
         }
+        b
     }
 
     /// Whether the material is Lambertian (the path loop compiled for
     /// diffuse-only scenes needs every material to be).
     pub fn is_lambert(&self) -> bool {
         matches!(self.bsdf, Bsdf::Lambert(_))
+    }
+
+    /// Whether nothing varies over the surface: no texture, opaque.
+    pub fn is_plain(&self) -> bool {
+        self.texture.is_none()
+            && self.metal_rough.is_none()
+            && self.normal.is_none()
+            && self.alpha_mode == AlphaMode::Opaque
     }
 }
 

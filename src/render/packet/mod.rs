@@ -90,7 +90,8 @@ impl<'a> PacketScene<'a> {
             || scene
                 .materials
                 .iter()
-                .any(|m| m.texture.is_some() || !m.is_lambert())
+                .any(|m| !m.is_plain() || !m.is_lambert())
+            || scene.shapes.iter().any(|s| s.emission_texture.is_some())
         {
             return None;
         }
@@ -109,6 +110,7 @@ impl<'a> PacketScene<'a> {
                         prims,
                     },
                 le,
+                ..
             } = &scene.lights.list[light as usize]
             else {
                 return None;
