@@ -411,8 +411,9 @@ impl Scene {
         let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
         let dpdu = (e1 * d2.y - e2 * d1.y) / det;
         let dpdv = (e2 * d1.x - e1 * d2.x) / det;
-        // The sign of the bitangent: where ∂p/∂v falls relative to n × t.
-        let w = if it.ng.cross(dpdu).dot(dpdv) < 0.0 {
+        // The sign of the bitangent, which points up the image (where
+        // glTF's v shrinks), relative to n × t.
+        let w = if it.ng.cross(dpdu).dot(dpdv) > 0.0 {
             -1.0
         } else {
             1.0
@@ -488,11 +489,17 @@ impl Scene {
             + self.tris.len() * std::mem::size_of::<TriInfo>()
             + self.normals.len() * std::mem::size_of::<Vec3>()
             + self.uvs.len() * std::mem::size_of::<Vec2>()
-            + self
-                .textures
-                .iter()
-                .map(Texture::memory_bytes)
-                .sum::<usize>()
+            + self.texture_bytes()
+    }
+
+    /// Bytes of the textures' images, each shared image counted once.
+    pub fn texture_bytes(&self) -> usize {
+        let mut seen = std::collections::HashSet::new();
+        self.textures
+            .iter()
+            .filter(|t| seen.insert(std::sync::Arc::as_ptr(&t.image)))
+            .map(Texture::memory_bytes)
+            .sum()
     }
 
     pub fn triangle_count(&self) -> usize {

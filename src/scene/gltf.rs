@@ -361,7 +361,12 @@ impl Reader<'_> {
             ));
         }
         let gltf::Gltf { document, blob } = gltf;
-        let document = gltf::Document::from_json(document.into_json()).map_err(|e| {
+        // Supported extensions that the crate reads as raw JSON (not as
+        // ones it knows): required or not, the file is valid to us.
+        let mut json = document.into_json();
+        json.extensions_required
+            .retain(|e| e.as_str() != "KHR_texture_transform");
+        let document = gltf::Document::from_json(json).map_err(|e| {
             let detail = match &e {
                 gltf::Error::Validation(list) => list
                     .iter()
@@ -926,7 +931,7 @@ fn texture_transform(ext: Option<&serde_json::Value>, set: u32) -> (Option<UvTra
 
 /// The mesh with MikkTSpace tangents (as glTF requires when a normal-
 /// mapped primitive has none), from its normals and texture-coordinate set
-/// `set`. MikkTSpace gives each corner of each triangle its tangent; a
+/// `set`, with the bitangent turned to point up the image. MikkTSpace gives each corner of each triangle its tangent; a
 /// vertex whose corners got different tangents is split into one vertex a
 /// tangent.
 fn mikktspace_tangents(mesh: Mesh, set: usize) -> Mesh {
@@ -983,6 +988,10 @@ fn mikktspace_tangents(mesh: Mesh, set: usize) -> Mesh {
     for (f, tri) in triangles.iter_mut().enumerate() {
         for (v, ix) in tri.iter_mut().enumerate() {
             let t = corner[3 * f + v];
+            // MikkTSpace's bitangent points where v grows; glTF's v grows
+            // down the image while a normal map's +y is up it (as
+            // Blender's exported TANGENTs have it): the sign flips.
+            let t = [t[0], t[1], t[2], -t[3]];
             let key = (*ix, t.map(f32::to_bits));
             let next = from.len() as u32;
             let new = *index.entry(key).or_insert_with(|| {

@@ -13,6 +13,7 @@ mod envmap;
 mod estimators;
 mod farm;
 mod gltf;
+mod gltf_channels;
 mod hard_cases;
 mod materials;
 mod references;

@@ -228,9 +228,12 @@ export(obj, "tile.glb")
 # Blender applies it (scale, then location), and the texel Blender would
 # show there, counted from the image's top row.
 probes = []
-for bx, by in [(-0.7, -0.6), (-0.2, 0.5), (0.3, -0.1), (0.8, 0.75), (0.05, 0.9), (-0.9, 0.1)]:
+for bx, by in [(-0.67, -0.58), (-0.23, 0.47), (0.31, -0.13), (0.77, 0.71), (0.03, 0.93), (-0.85, 0.13)]:
     u, v = (bx + 1) / 2, (by + 1) / 2
     mu, mv = u * SCALE[0] + LOC[0], v * SCALE[1] + LOC[1]
+    # Well inside a texel, so that no convention of rounding decides it.
+    for m in (mu * 4, mv * 4):
+        assert 0.1 < m - math.floor(m) < 0.9, (bx, by)
     i = math.floor(mu * 4) % 4
     j_bottom = math.floor(mv * 4) % 4
     j = 3 - j_bottom
