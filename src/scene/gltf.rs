@@ -13,12 +13,22 @@
 //! - Primitives may be indexed or not, in triangle, strip or fan mode
 //!   (points and lines have no area and are skipped), with optional normals
 //!   and texture coordinates.
-//! - A metallic-roughness material becomes `principled` (base colour factor
-//!   × texture, metallic, roughness, `doubleSided`); one with
-//!   `KHR_materials_transmission` becomes smooth glass (`dielectric`, of
-//!   `KHR_materials_ior`'s index, 1.5 by default). Emissive factor ×
-//!   `KHR_materials_emissive_strength` makes the primitive an area light.
-//!   `material` is the one place a glTF material becomes ours.
+//! - A metallic-roughness material becomes `principled` with its textures
+//!   (base colour, metallic-roughness, normal map, emissive; `texCoord` 0
+//!   and 1; `KHR_texture_transform`), `alphaMode` and `doubleSided`; one
+//!   with `KHR_materials_transmission` becomes smooth glass (`dielectric`,
+//!   of `KHR_materials_ior`'s index, 1.5 by default). Emissive factor ×
+//!   texture × `KHR_materials_emissive_strength` makes the primitive an
+//!   area light. The occlusion texture is read and ignored on purpose.
+//!   [`material`] is the one place a glTF material becomes ours; the
+//!   channels are listed in docs/gltf.md.
+//! - Each image is decoded once, to 8-bit texels of as many channels as it
+//!   has, and shared by the textures that use it.
+//! - Tangents for a normal map: the primitive's `TANGENT`, else MikkTSpace.
+//! - What the file holds that is not modelled (an extension it uses but
+//!   does not require, vertex colours, an unused texture coordinate set,
+//!   skins, morph targets, animations, points and lines) is named in
+//!   [`Import::warnings`], which reach the job's warnings.
 //! - URIs of buffers and images are either `data:` URIs or paths relative to
 //!   the file, inside the asset folder (see [`super::assets`]).
 //! - A file whose `extensionsRequired` names anything not in [`SUPPORTED`]
@@ -611,11 +621,8 @@ impl Reader<'_> {
     /// A texture: its image (decoded once, shared) with its sampler.
     fn texture(&self, t: &gltf::Texture, buffers: &[Vec<u8>]) -> Result<Texture, SceneError> {
         let img = t.source();
-        let image = match self.images.borrow().get(&img.index()) {
-            Some(i) => Some(i.clone()),
-            None => None,
-        };
-        let image = match image {
+        let cached = self.images.borrow().get(&img.index()).cloned();
+        let image = match cached {
             Some(i) => i,
             None => {
                 let i = Arc::new(self.image(&img, buffers)?);

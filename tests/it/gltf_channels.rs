@@ -262,12 +262,11 @@ fn a_constant_emissive_texture_equals_constant_emission_under_every_strategy() {
                                "shapes": [panel]}),
     );
     let s = render(&direct, &settings(4, 0, Strategy::Mis, 1));
-    for k in 0..3 {
+    for (k, &want) in le.iter().enumerate() {
         let (m, _) = pixel_mean_se(&s, k);
         assert!(
-            (m - le[k]).abs() <= 1e-5 * le[k],
-            "channel {k}: {m} vs {}",
-            le[k]
+            (m - want).abs() <= 1e-5 * want,
+            "channel {k}: {m} vs {want}"
         );
     }
     let lit = build(&json!({
@@ -573,9 +572,9 @@ fn a_texture_transform_tile_shows_the_texel_blender_shows() {
             panic!()
         };
         let want: Vec<f32> = serde_json::from_value(p["linear"].clone()).unwrap();
-        for k in 0..3 {
+        for (k, w) in want.iter().enumerate() {
             assert!(
-                (pr.base_color[k] - want[k]).abs() < 1e-5,
+                (pr.base_color[k] - w).abs() < 1e-5,
                 "at {at}: texel {} wanted, base colour {} ",
                 p["texel"],
                 pr.base_color

@@ -28,10 +28,10 @@
 //!   specular lobe over a Lambertian base weighted by 1 − F, F Schlick's at
 //!   the viewing angle in both lobes (which bounds the albedo by 1).
 //!
-//! A scene's [`Material`] is a [`Bsdf`] and, optionally, a colour texture;
-//! [`Material::bsdf`] gives the BSDF at a hit with the texel applied to the
-//! colour it multiplies (a diffuse albedo, a principled base colour), the
-//! one place a texture meets a material.
+//! A scene's [`Material`] is a [`Bsdf`] and, for glTF materials, the
+//! textures that vary it (colour, metallic-roughness, normal map) and its
+//! alpha mode; [`Material::bsdf`] gives the BSDF at a hit from the texels
+//! looked up there.
 //!
 //! [`Bsdf`]'s methods keep the Lambertian case inline in the path loop and
 //! call out of line for the others, so a scene of diffuse surfaces pays for
