@@ -160,7 +160,8 @@ fn a_normal_map_tilting_every_normal_renders_like_a_tilted_plane() {
 #[test]
 fn generated_tangents_agree_with_blenders() {
     // The file without TANGENT gets MikkTSpace's from radiant; the file
-    // with them carries Blender's. Both give one shading normal.
+    // with them carries Blender's; a third has gltf-transform's. All give
+    // one shading normal.
     let exp = expected("normal-plane");
     let n = v3(&exp["normal"]).as_vec3();
     let normal_at = |file: &str| {
@@ -178,6 +179,10 @@ fn generated_tangents_agree_with_blenders() {
         normal_at("normal-plane-tangents.glb"),
     );
     assert!((a - b).length() < 1e-4, "{a} vs {b}");
+    // And gltf-transform's MikkTSpace (its `tangents` command, run on the
+    // file without them) agrees too.
+    let c = normal_at("normal-plane-gltf-transform.glb");
+    assert!((c - b).length() < 1e-4, "{c} vs {b}");
     assert!((a.dot(n).acos().to_degrees() - 30.0).abs() < 0.5, "{a}");
 }
 

@@ -308,3 +308,8 @@ with open(os.path.join(OUT, "expected.json"), "w") as f:
     json.dump(expected, f, indent=2, sort_keys=True)
     f.write("\n")
 print("wrote", sorted(os.listdir(OUT)))
+
+# One more file, by another tool: gltf-transform (npm @gltf-transform/cli
+# 4.5.1) adds its own MikkTSpace tangents to the plane that has none:
+#
+#     gltf-transform tangents normal-plane.glb normal-plane-gltf-transform.glb
