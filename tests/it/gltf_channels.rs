@@ -589,8 +589,8 @@ fn a_texture_transform_tile_shows_the_texel_blender_shows() {
 }
 
 #[test]
-fn textures_of_a_file_share_decoded_8_bit_images() {
-    // all-channels.glb: five images, each decoded once, 8 bits a channel.
+fn textures_stay_8_bit_a_channel() {
+    // all-channels.glb, twice: five textures a file, 8 bits a channel.
     let s = build(&json!({
         "camera": probe(DVec3::new(0.0, 3.0, 4.0), DVec3::ZERO),
         "shapes": [{"type": "gltf", "file": "all-channels.glb"}, {"type": "gltf", "file": "all-channels.glb"}]
@@ -600,4 +600,46 @@ fn textures_of_a_file_share_decoded_8_bit_images() {
         assert!(t.memory_bytes() <= (w * h * 4) as usize, "8 bits a channel");
     }
     assert_eq!(s.textures.len(), 10, "five textures a file");
+}
+
+#[test]
+fn one_image_under_two_textures_is_decoded_once() {
+    // Two textures (different samplers) of one PNG image, used as the
+    // base colour and the emissive texture: one decoded image, shared, and
+    // counted once in the scene's memory.
+    use base64::Engine;
+    let mut png = Vec::new();
+    image::RgbaImage::from_pixel(4, 2, image::Rgba([200, 100, 50, 255]))
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    let b64 = base64::engine::general_purpose::STANDARD.encode(&png);
+    let dir = tiny_gltf(
+        "shared",
+        json!({"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}},
+               "emissiveFactor": [1, 1, 1], "emissiveTexture": {"index": 1}}),
+        json!({
+            "images": [{"uri": format!("data:image/png;base64,{b64}")}],
+            "samplers": [{"magFilter": 9728}],
+            "textures": [{"source": 0}, {"source": 0, "sampler": 0}]
+        }),
+        json!({}),
+    );
+    let s = build_in(
+        &dir,
+        &json!({"camera": probe(DVec3::new(0.0, 3.0, 0.1), DVec3::ZERO),
+                "shapes": [{"type": "gltf", "file": "quad.gltf"}]}),
+    );
+    assert_eq!(s.textures.len(), 2);
+    assert!(std::sync::Arc::ptr_eq(
+        &s.textures[0].image,
+        &s.textures[1].image
+    ));
+    assert_ne!(s.textures[0].filter, s.textures[1].filter);
+    assert_eq!(
+        s.textures[0].image.channels(),
+        4,
+        "RGBA stays 4 bytes a texel"
+    );
+    assert_eq!(s.texture_bytes(), 4 * 2 * 4);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
