@@ -188,7 +188,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                 } else {
                     hit_weight::<ST>(pdf_dir, || lights.pdf(light, prev_p, ray.d, it.p, it.ng))
                 };
-                l += beta * shape.emission * w;
+                l += beta * scene.emitted(&it) * w;
             }
         }
         if depth >= params.max_depth {
@@ -203,7 +203,12 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
         if bsdf.one_sided() && !front {
             break; // the back of a one-sided surface is black
         }
-        let frame = Frame::new(it.ns);
+        let ns = if GENERAL {
+            scene.shading_normal(mat, &it)
+        } else {
+            it.ns
+        };
+        let frame = Frame::new(ns);
         let wo_l = frame.to_local(wo);
         let delta = bsdf.is_delta();
 
@@ -213,7 +218,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
         covered = 0;
         if (ST == LIGHT || ST == MIS) && params.control_variate && wo_l.z > 0.0 {
             if let Bsdf::Lambert(lambert) = bsdf {
-                let (e, mask) = lights.closed.unshadowed(it.p, it.ns);
+                let (e, mask) = lights.closed.unshadowed(it.p, ns);
                 l += beta * lambert.albedo * e * std::f32::consts::FRAC_1_PI;
                 covered = mask;
             }
@@ -226,7 +231,16 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
             let u = sampler.get2(dims::light_point(depth));
             if let Some(ls) = lights.sample(it.p, u_sel, u) {
                 let wi_l = frame.to_local(ls.wi);
-                let f = bsdf.eval(wo_l, wi_l);
+                let li = if ls.varying.is_some() {
+                    scene.light_radiance(&ls)
+                } else {
+                    ls.li
+                };
+                let f = if li == Vec3::ZERO {
+                    Vec3::ZERO
+                } else {
+                    bsdf.eval(wo_l, wi_l)
+                };
                 // The geometric and the shading normal must agree on the
                 // side of the light, or a shading normal would leak light
                 // through the surface.
@@ -252,7 +266,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                         } else {
                             1.0
                         };
-                        l += beta * f * ls.li * (w / ls.pdf);
+                        l += beta * f * li * (w / ls.pdf);
                     }
                 }
             }
