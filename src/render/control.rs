@@ -24,7 +24,7 @@
 //!
 //! What has no closed form here falls back to plain light sampling (and
 //! MIS), never to a biased guess: a sphere that straddles the horizon, a
-//! disk, an environment map, a light far down the power order once the
+//! disk, an emitter with an emissive texture, an environment map, a light far down the power order once the
 //! budget of [`MAX_PIECES`] polygons is spent (each costs a few atan2 per
 //! vertex), and every vertex that is not Lambertian.
 //!
@@ -110,6 +110,7 @@ impl ClosedForms {
                 Light::Area {
                     emitter: Emitter::Triangles { tris, .. },
                     le,
+                    varying: None,
                 } => {
                     if pieces + tris.len() > MAX_PIECES {
                         continue;
@@ -121,6 +122,7 @@ impl ClosedForms {
                 Light::Area {
                     emitter: Emitter::Sphere { sphere, .. },
                     le,
+                    varying: None,
                 } if !sphere.flip => (
                     *le,
                     Form::Sphere {
