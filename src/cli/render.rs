@@ -51,6 +51,10 @@ pub struct RenderArgs {
     pub adaptive: bool,
     #[command(flatten)]
     pub paths: PathArgs,
+    /// Also write the per-pixel variance of the pixel mean, as a linear EXR:
+    /// where the image's noise is [default: none].
+    #[arg(long, value_name = "EXR")]
+    pub variance: Option<PathBuf>,
     /// PNG exposure in stops (the image is multiplied by 2^exposure).
     #[arg(long, default_value_t = 0.0, value_name = "STOPS")]
     pub exposure: f32,
@@ -169,6 +173,15 @@ pub fn command(args: RenderArgs) -> anyhow::Result<()> {
     }
     let snapshot = out.film.snapshot();
     crate::image::write(&snapshot.mean, &args.output, args.exposure)?;
+    if let Some(path) = &args.variance {
+        if path.extension().and_then(|e| e.to_str()) != Some("exr") {
+            anyhow::bail!(
+                "--variance {}: the variance is written as .exr",
+                path.display()
+            );
+        }
+        crate::image::write(&snapshot.variance, path, 0.0)?;
+    }
     let p = &out.progress;
     if p.nan_samples > 0 {
         eprintln!(

@@ -99,6 +99,65 @@ fn render_says_where_it_wrote_the_image() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `--variance` writes where the noise is: the per-pixel variance of the
+/// mean, as an EXR of the image's size; and with the direct control
+/// variate and direct light only, the back wall in full view of the lamp
+/// has none but the light's change across the pixel's footprint.
+#[test]
+fn render_writes_the_variance_image() {
+    let dir = temp_dir("cli-variance");
+    let var = |cv: &str| {
+        let path = dir.join(format!("var-{cv}.exr"));
+        let out = radiant()
+            .args([
+                "render",
+                "cornell-box",
+                "--spp",
+                "4",
+                "--resolution",
+                "32x32",
+            ])
+            .args([
+                "--max-depth",
+                "1",
+                "--strategy",
+                "light",
+                "--control-variate",
+                cv,
+            ])
+            .arg("-o")
+            .arg(dir.join("box.png"))
+            .arg("--variance")
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        radiant::image::read_exr(&path).unwrap()
+    };
+    let (plain, cv) = (var("none"), var("direct"));
+    assert_eq!((plain.width, plain.height), (32, 32));
+    assert!(plain
+        .data
+        .iter()
+        .flatten()
+        .all(|v| v.is_finite() && *v >= 0.0));
+    // A pixel of the back wall, between the boxes' tops and the lamp.
+    let wall = 10 * 32 + 16;
+    assert!(plain.data[wall][0] > 0.0, "light sampling is noisy there");
+    // What is left is the light's change across a pixel 1/32 of the image
+    // wide (30 times less than light sampling's noise when measured).
+    let (p, c) = (plain.data[wall][0], cv.data[wall][0]);
+    assert!(
+        c < 0.1 * p,
+        "the control variate is exact there: {c} vs {p}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn compare_uses_the_bundled_reference_and_says_so_off_a_terminal() {
     let dir = temp_dir("cli-compare");

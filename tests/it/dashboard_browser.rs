@@ -556,6 +556,8 @@ async fn the_dashboard_in_a_real_browser() {
     s.type_into("#spp", "4096").await;
     s.type_into("#size", "32").await;
     s.type_into("#target-error", "0.05").await;
+    // With the direct control variate, chosen from its menu.
+    s.click("#control-variate option:nth-child(2)").await;
     s.click("#submit").await;
     let tid = s
         .wait_for(
@@ -576,6 +578,7 @@ async fn the_dashboard_in_a_real_browser() {
         .await
         .unwrap();
     assert_eq!(job["settings"]["target_error"], 0.05, "{job}");
+    assert_eq!(job["settings"]["control_variate"], "direct", "{job}");
     let shown = s
         .wait_for(
             "(() => { const t = document.getElementById('v-target').textContent; return t.endsWith('(met)') && t; })()",
@@ -586,6 +589,19 @@ async fn the_dashboard_in_a_real_browser() {
         .await;
     let shown = shown.as_str().unwrap();
     assert!(shown.contains(" → 5.00%"), "{shown}");
+    let settings = s
+        .js(
+            "return document.getElementById('v-settings').textContent;",
+            json!([]),
+        )
+        .await;
+    assert!(
+        settings
+            .as_str()
+            .unwrap()
+            .contains("direct control variate"),
+        "{settings}"
+    );
     eprintln!("error → target: {shown}");
 
     if let Some(path) = std::env::var_os("RADIANT_DASHBOARD_SCREENSHOT") {

@@ -307,7 +307,8 @@ function showFacts(job) {
   $('v-eta').textContent = TERMINAL.has(job.status) ? '–' : fmt.secs(p.eta_s);
   $('v-rmse').textContent = fmt.rmse(job.error_estimate);
   $('v-target').textContent = fmt.target(p);
-  $('v-settings').textContent = `${s.strategy} · ${s.sampler} · ${job.resolution[0]}×${job.resolution[1]} · depth ${s.max_depth}`;
+  const cv = s.control_variate && s.control_variate !== 'none' ? ` · ${s.control_variate} control variate` : '';
+  $('v-settings').textContent = `${s.strategy} · ${s.sampler}${cv} · ${job.resolution[0]}×${job.resolution[1]} · depth ${s.max_depth}`;
 }
 
 $('l-share').addEventListener('click', async (ev) => {
@@ -342,6 +343,7 @@ $('submit-form').addEventListener('submit', async (ev) => {
     strategy: $('strategy').value,
     sampler: $('sampler').value,
   };
+  if ($('control-variate').value !== 'none') settings.control_variate = $('control-variate').value;
   const target = Number($('target-error').value);
   if ($('target-error').value !== '' && target > 0) settings.target_error = target;
   if ($('adaptive').checked) settings.adaptive = true;
