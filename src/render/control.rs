@@ -66,10 +66,12 @@ impl ControlVariate {
 impl std::str::FromStr for ControlVariate {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        ControlVariate::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown control variate {s:?} (expected none or direct)"))
+        super::parse_name(
+            s,
+            "control variate",
+            &ControlVariate::ALL,
+            ControlVariate::name,
+        )
     }
 }
 

@@ -76,12 +76,7 @@ impl Strategy {
 impl std::str::FromStr for Strategy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Strategy::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!("unknown strategy {s:?} (expected uniform, cosine, bsdf, light or mis)")
-            })
+        super::parse_name(s, "strategy", &Strategy::ALL, Strategy::name)
     }
 }
 

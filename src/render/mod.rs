@@ -81,6 +81,24 @@ impl Default for Settings {
     }
 }
 
+/// The value of a setting named `s` among `all` (by `name`), or a message
+/// naming the setting (`what`) and every name it takes.
+pub(crate) fn parse_name<T: Copy>(
+    s: &str,
+    what: &str,
+    all: &[T],
+    name: fn(T) -> &'static str,
+) -> Result<T, String> {
+    all.iter().copied().find(|&k| name(k) == s).ok_or_else(|| {
+        let names: Vec<&str> = all.iter().map(|&k| name(k)).collect();
+        let (last, rest) = names.split_last().expect("a setting has names");
+        format!(
+            "unknown {what} {s:?} (expected {} or {last})",
+            rest.join(", ")
+        )
+    })
+}
+
 /// A setting that cannot be rendered, with the key it concerns.
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("{message}")]

@@ -1,5 +1,6 @@
 //! The closed forms against quadrature of their defining integral,
-//! ∫ cos⁺θ_x cos θ_y / d² dA over the emitter, to 1e-5 relative.
+//! ∫ cos⁺θ_x cos θ_y / d² dA over the emitter, to 1e-5 relative; and the
+//! setting parsed by name, with the others that share its parser.
 
 use super::{sphere, triangle};
 use glam::DVec3;
@@ -254,4 +255,26 @@ fn a_sphere_above_the_horizon() {
     // Across the horizon there is no closed form here; below it, nothing.
     assert_eq!(sphere(DVec3::ZERO, DVec3::X, c, r), None);
     assert_eq!(sphere(DVec3::ZERO, -DVec3::Z, c, r), Some(0.0));
+}
+
+#[test]
+fn settings_parse_by_name_and_a_wrong_name_lists_them() {
+    use crate::render::{ControlVariate, SamplerKind, Strategy};
+    assert_eq!(
+        "direct".parse::<ControlVariate>(),
+        Ok(ControlVariate::Direct)
+    );
+    assert_eq!("mis".parse::<Strategy>(), Ok(Strategy::Mis));
+    assert_eq!(
+        "cv".parse::<ControlVariate>().unwrap_err(),
+        "unknown control variate \"cv\" (expected none or direct)"
+    );
+    assert_eq!(
+        "magic".parse::<Strategy>().unwrap_err(),
+        "unknown strategy \"magic\" (expected uniform, cosine, bsdf, light or mis)"
+    );
+    assert_eq!(
+        "x".parse::<SamplerKind>().unwrap_err(),
+        "unknown sampler \"x\" (expected independent, stratified, halton, hammersley or sobol)"
+    );
 }

@@ -72,12 +72,7 @@ impl SamplerKind {
 impl std::str::FromStr for SamplerKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        SamplerKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!("unknown sampler {s:?} (expected independent, stratified, halton, hammersley or sobol)")
-            })
+        crate::render::parse_name(s, "sampler", &SamplerKind::ALL, SamplerKind::name)
     }
 }
 
