@@ -77,32 +77,31 @@ impl TriRay {
             return None;
         }
         let (az, bz, cz) = (self.s.z * a[kz], self.s.z * b[kz], self.s.z * c[kz]);
-        let t = (u * az + v * bz + w * cz) / det;
-        let dt = delta_t(
+        // t = t_scaled / det, compared as t·|det| (no division for a miss).
+        let t_scaled = u * az + v * bz + w * cz;
+        let dt_det = delta_t_det(
             ax.abs().max(bx.abs()).max(cx.abs()),
             ay.abs().max(by.abs()).max(cy.abs()),
             az.abs().max(bz.abs()).max(cz.abs()),
             u.abs().max(v.abs()).max(w.abs()),
-            det.abs(),
         );
-        if !(t > dt && t < t_max) {
+        let t_det = if det < 0.0 { -t_scaled } else { t_scaled };
+        if !(t_det > dt_det && t_det < t_max * det.abs()) {
             return None;
         }
-        Some((t, v / det, w / det))
+        Some((t_scaled / det, v / det, w / det))
     }
 }
 
 /// pbrt-v4's conservative bound on the error of a watertight triangle
 /// test's t, from the largest sheared coordinates and edge functions: a hit
 /// closer than it may be the surface the ray left (Pharr et al. 6.8.7).
+/// Returned times |det| (the sum of the edge functions), as the tests
+/// compare t·|det|: a ray that misses costs no division.
 #[inline(always)]
-pub fn delta_t<T>(max_x: T, max_y: T, max_z: T, max_e: T, det_abs: T) -> T
+pub fn delta_t_det<T>(max_x: T, max_y: T, max_z: T, max_e: T) -> T
 where
-    T: Copy
-        + std::ops::Add<Output = T>
-        + std::ops::Mul<Output = T>
-        + std::ops::Div<Output = T>
-        + From<f32>,
+    T: Copy + std::ops::Add<Output = T> + std::ops::Mul<Output = T> + From<f32>,
 {
     use super::geometry::gamma;
     let g = |n: i32| T::from(gamma(n));
@@ -110,7 +109,7 @@ where
     let delta_x = g(5) * (max_x + max_z);
     let delta_y = g(5) * (max_y + max_z);
     let delta_e = T::from(2.0) * (g(2) * max_x * max_y + delta_y * max_x + delta_x * max_y);
-    T::from(3.0) * (g(3) * max_e * max_z + delta_e * max_z + delta_z * max_e) / det_abs
+    T::from(3.0) * (g(3) * max_e * max_z + delta_e * max_z + delta_z * max_e)
 }
 
 /// A sphere; `flip` makes its inside the front.

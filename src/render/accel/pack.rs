@@ -3,7 +3,7 @@
 //! lane the same arithmetic, so a pack finds exactly the hits the scalar
 //! test finds.
 
-use crate::render::shape::{delta_t, TriRay};
+use crate::render::shape::{delta_t_det, TriRay};
 use glam::Vec3;
 use wide::f32x8;
 
@@ -107,20 +107,22 @@ impl TriPack {
             return out;
         }
         let det = u + v + w;
-        let t = (u * az + v * bz + w * cz) / det;
+        let t_scaled = u * az + v * bz + w * cz;
         // Every value is finite (finite vertices and ray), so the maxima
         // need no NaN ordering.
-        let dt = delta_t(
+        let dt_det = delta_t_det(
             ax.abs().fast_max(bx.abs()).fast_max(cx.abs()),
             ay.abs().fast_max(by.abs()).fast_max(cy.abs()),
             az.abs().fast_max(bz.abs()).fast_max(cz.abs()),
             u.abs().fast_max(v.abs()).fast_max(w.abs()),
-            det.abs(),
         );
-        let ok = inside & t.simd_gt(dt) & t.simd_lt(f32x8::splat(t_max));
+        // t·|det|: t_scaled with det's sign taken off.
+        let det_abs = det.abs();
+        let t_det = t_scaled ^ (det ^ det_abs);
+        let ok = inside & t_det.simd_gt(dt_det) & t_det.simd_lt(f32x8::splat(t_max) * det_abs);
         out.hits = ok.to_bitmask();
         if out.hits != 0 {
-            out.t = t.to_array();
+            out.t = (t_scaled / det).to_array();
             out.b1 = (v / det).to_array();
             out.b2 = (w / det).to_array();
         }

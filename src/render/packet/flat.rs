@@ -89,7 +89,8 @@ struct Tested<S: Simd> {
     hit: S::M,
     /// Lanes with an edge function exactly zero (and not plainly outside).
     on_edge: S::M,
-    t: S::F,
+    /// t times det (t itself only where a lane is hit: `t_scaled / det`).
+    t_scaled: S::F,
     /// The edge functions of p1 and p2, and their sum (the barycentrics
     /// are `v / det`, `w / det`).
     v: S::F,
@@ -115,7 +116,7 @@ fn test<S: Simd>(r: &Sheared<S>, tri: [Vec3; 3], t_max: S::F) -> Tested<S> {
     let mut out = Tested {
         hit: S::M::splat(false),
         on_edge: on_edge.and_not(outside),
-        t: zero,
+        t_scaled: zero,
         v,
         w,
         det: zero,
@@ -124,23 +125,24 @@ fn test<S: Simd>(r: &Sheared<S>, tri: [Vec3; 3], t_max: S::F) -> Tested<S> {
         return out;
     }
     let det = u + v + w;
-    let t = (u * az + v * bz + w * cz) / det;
-    let dt = delta_t::<S>(
+    let t_scaled = u * az + v * bz + w * cz;
+    let dt_det = delta_t_det::<S>(
         ax.abs().max(bx.abs()).max(cx.abs()),
         ay.abs().max(by.abs()).max(cy.abs()),
         az.abs().max(bz.abs()).max(cz.abs()),
         u.abs().max(v.abs()).max(w.abs()),
-        det.abs(),
     );
-    out.hit = inside & t.gt(dt) & t.lt(t_max);
-    out.t = t;
+    let det_abs = det.abs();
+    let t_det = S::F::from_bits(t_scaled.to_bits() ^ (det.to_bits() ^ det_abs.to_bits()));
+    out.hit = inside & t_det.gt(dt_det) & t_det.lt(t_max * det_abs);
+    out.t_scaled = t_scaled;
     out.det = det;
     out
 }
 
-/// `shape::delta_t` for lanes, with the same arithmetic.
+/// `shape::delta_t_det` for lanes, with the same arithmetic.
 #[inline(always)]
-fn delta_t<S: Simd>(max_x: S::F, max_y: S::F, max_z: S::F, max_e: S::F, det_abs: S::F) -> S::F {
+fn delta_t_det<S: Simd>(max_x: S::F, max_y: S::F, max_z: S::F, max_e: S::F) -> S::F {
     let (g2, g3, g5) = (
         S::F::splat(gamma(2)),
         S::F::splat(gamma(3)),
@@ -150,7 +152,7 @@ fn delta_t<S: Simd>(max_x: S::F, max_y: S::F, max_z: S::F, max_e: S::F, det_abs:
     let delta_x = g5 * (max_x + max_z);
     let delta_y = g5 * (max_y + max_z);
     let delta_e = S::F::splat(2.0) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y);
-    S::F::splat(3.0) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e) / det_abs
+    S::F::splat(3.0) * (g3 * max_e * max_z + delta_e * max_z + delta_z * max_e)
 }
 
 /// Lane `l` of a pack's triangles.
@@ -217,11 +219,13 @@ pub(super) fn closest<S: Simd>(
         for (l, edge) in edges.iter_mut().enumerate() {
             let x = test::<S>(&r, triangle(pack, l), best_t);
             let hit = x.hit & active;
-            best_t = S::F::select(hit, x.t, best_t);
-            prim = S::U::select(hit, S::U::splat(pack.ids[l]), prim);
-            bv = S::F::select(hit, x.v, bv);
-            bw = S::F::select(hit, x.w, bw);
-            bdet = S::F::select(hit, x.det, bdet);
+            if hit.any() {
+                best_t = S::F::select(hit, x.t_scaled / x.det, best_t);
+                prim = S::U::select(hit, S::U::splat(pack.ids[l]), prim);
+                bv = S::F::select(hit, x.v, bv);
+                bw = S::F::select(hit, x.w, bw);
+                bdet = S::F::select(hit, x.det, bdet);
+            }
             *edge = (x.on_edge & active).bits();
             any_edge |= *edge;
         }
