@@ -141,7 +141,12 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
     counters: &mut Counters,
 ) -> Vec3 {
     let lights = &scene.lights;
+    // What the path finds itself (emission, and the control variate's
+    // terms) and what its unblocked light samples add, in two sums: the
+    // packet loop traces its shadow rays later, in batches, and adds them
+    // up in the same order.
     let mut l = Vec3::ZERO;
+    let mut l_light = Vec3::ZERO;
     let mut beta = Vec3::ONE;
     // The solid-angle pdf of the direction that made `ray`, and its origin:
     // what MIS needs when the ray finds an emitter.
@@ -261,7 +266,7 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
                         } else {
                             1.0
                         };
-                        l += beta * f * li * (w / ls.pdf);
+                        l_light += beta * f * li * (w / ls.pdf);
                     }
                 }
             }
@@ -316,5 +321,5 @@ pub fn li<S: Sampler, const ST: u8, const GENERAL: bool>(
         depth += 1;
         ray = Ray::new(spawn_origin(it.p, it.p_err, it.ng, wi), wi);
     }
-    l
+    l + l_light
 }

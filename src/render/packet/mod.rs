@@ -6,7 +6,9 @@
 //! are still traced one lane at a time through the BVH (incoherent rays
 //! gain little from packets; Embree falls back to single rays for them too).
 //! A lane whose path ends takes the next sample of the tile, so the lanes
-//! stay full until the tile's last samples.
+//! stay full until the tile's last samples. Shadow rays, which only some
+//! lanes cast at a vertex, wait in a queue and are traced a full vector at
+//! a time (`shadows`).
 //!
 //! It models what most scenes are and nothing more: Lambertian materials
 //! without textures, triangles with flat normals, area lights made of
@@ -20,9 +22,10 @@
 //! `tests` below).
 
 mod flat;
+mod shadows;
 
 use super::accel::{PrimRef, TriPack};
-use super::film::{add_diff, Accum};
+use super::film::Accum;
 use super::geometry::gamma;
 use super::integrator::{Counters, Strategy};
 use super::light::{Emitter, Light};
@@ -35,6 +38,7 @@ use super::warp::lanes as warp;
 use super::{camera::Projection, geometry::Ray, Scene, Settings, CHUNK};
 use super::{ControlVariate, SamplerKind};
 use glam::Vec3;
+use shadows::{Queue, Radiance, Sink, QUEUE};
 
 const COSINE: u8 = Strategy::Cosine.id();
 const LIGHT: u8 = Strategy::Light.id();
@@ -299,9 +303,6 @@ fn frame<S: Simd>(n: V3<S::F>) -> (V3<S::F>, V3<S::F>) {
 /// What the lanes' paths are.
 struct Paths<S: Simd> {
     active: S::M,
-    /// The tile item each lane renders (pixel · n + sample), and its pixel
-    /// within the chunk.
-    item: [u32; 16],
     o: V3<S::F>,
     d: V3<S::F>,
     beta: V3<S::F>,
@@ -328,9 +329,13 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     n: u32,
     c: &mut Counters,
 ) -> u64 {
-    let w = S::W;
+    let w_lanes = S::W;
     let grouped = k.grouped;
-    let all = if w == 32 { u32::MAX } else { (1u32 << w) - 1 };
+    let all = if w_lanes == 32 {
+        u32::MAX
+    } else {
+        (1u32 << w_lanes) - 1
+    };
     let splat = S::F::splat;
     let usplat = S::U::splat;
     let scene = k.scene;
@@ -340,10 +345,17 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     let base_pixel = (ci * CHUNK) as u32;
     let mut next_item = 0u32;
     let mut sampler = L::new(ps.sampler_seed);
-    let mut bad = 0u64;
+    let mut sink = Sink {
+        acc,
+        diff,
+        n,
+        s0,
+        grouped,
+        bad: 0,
+    };
+    let (mut queue, mut radiance) = (Queue::new(), Radiance::new());
     let mut p = Paths::<S> {
         active: S::M::splat(false),
-        item: [0; 16],
         o: V3::zero(),
         d: V3::zero(),
         beta: V3::zero(),
@@ -371,7 +383,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
             while bits != 0 && next_item < items {
                 let l = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                p.item[l] = next_item;
+                radiance.start(l, next_item);
                 let px = base_pixel + next_item / n;
                 let s = s0 + next_item % n;
                 (pixel[l], index[l]) = if grouped {
@@ -578,35 +590,6 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 let sd = target - o;
                 let prim_l = unsafe { piece.gather(&ps.piece_prim) };
                 c.shadow_rays += valid.bits().count_ones() as u64;
-                let lit = match ps.flat {
-                    Some(packs) => valid.and_not(flat::occluded::<S>(packs, o, sd, prim_l, valid)),
-                    None => {
-                        let mut sh = [[0.0f32; 16]; 6];
-                        for (v, out) in [o.x, o.y, o.z, sd.x, sd.y, sd.z]
-                            .into_iter()
-                            .zip(sh.iter_mut())
-                        {
-                            v.store(out);
-                        }
-                        let mut skip = [0u32; 16];
-                        prim_l.store(&mut skip);
-                        let mut lit = 0u32;
-                        let mut bits = valid.bits();
-                        while bits != 0 {
-                            let l = bits.trailing_zeros() as usize;
-                            bits &= bits - 1;
-                            let ray = Ray {
-                                o: Vec3::new(sh[0][l], sh[1][l], sh[2][l]),
-                                d: Vec3::new(sh[3][l], sh[4][l], sh[5][l]),
-                                t_max: 1.0,
-                            };
-                            if !scene.accel.occluded(&ray, Some(skip[l])) {
-                                lit |= 1 << l;
-                            }
-                        }
-                        S::M::from_bits(lit)
-                    }
-                };
                 let w = if ST == MIS {
                     power_heuristic::<S>(pdf, cos_i.max(S::F::zero()) * inv_pi)
                 } else {
@@ -614,7 +597,27 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 };
                 let le = unsafe { gather3::<S>(&ps.piece_le, piece) };
                 let add = p.beta.mul_elem(f).mul_elem(le).scale(w / pdf);
-                p.l = V3::select(lit, p.l + add, p.l);
+                // The shadow rays wait in the queue, traced a vector at a
+                // time (`shadows`).
+                let mut sh = [[0.0f32; 16]; 9];
+                for (v, out) in [o.x, o.y, o.z, sd.x, sd.y, sd.z, add.x, add.y, add.z]
+                    .into_iter()
+                    .zip(sh.iter_mut())
+                {
+                    v.store(out);
+                }
+                let mut skip = [0u32; 16];
+                prim_l.store(&mut skip);
+                let mut bits = valid.bits();
+                while bits != 0 {
+                    let l = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let lane3 = |k: usize| Vec3::new(sh[k][l], sh[k + 1][l], sh[k + 2][l]);
+                    radiance.push(&mut queue, l, lane3(0), lane3(3), skip[l], lane3(6));
+                }
+                if queue.len >= w_lanes {
+                    trace_shadows::<S>(ps, scene, &mut queue, &mut radiance, &mut sink, w_lanes);
+                }
             }
         }
 
@@ -655,7 +658,8 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
         p.o = V3::select(cont, o, p.o);
         p.d = V3::select(cont, wi, p.d);
 
-        // Paths that ended give their radiance to their pixel.
+        // Paths that ended give their radiance to their pixel (once their
+        // shadow rays are traced).
         let ended = active & !cont.bits();
         if ended != 0 {
             let (mut lx, mut ly, mut lz) = ([0.0f32; 16], [0.0f32; 16], [0.0f32; 16]);
@@ -666,21 +670,58 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
             while bits != 0 {
                 let l = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let v = Vec3::new(lx[l], ly[l], lz[l]);
-                if v.is_finite() {
-                    let i = (p.item[l] / n) as usize;
-                    acc[i].add(v);
-                    if grouped {
-                        add_diff(&mut diff[i], s0 + p.item[l] % n, v);
-                    }
-                } else {
-                    bad += 1;
-                }
+                radiance.end(l, Vec3::new(lx[l], ly[l], lz[l]), &mut sink);
             }
         }
         p.active = cont;
     }
-    bad
+    while queue.len > 0 {
+        let count = queue.len.min(w_lanes);
+        trace_shadows::<S>(ps, scene, &mut queue, &mut radiance, &mut sink, count);
+    }
+    sink.bad
+}
+
+/// Traces the `count` (at most a vector) oldest shadow rays of the queue
+/// at once, and gives their radiance to their paths.
+#[inline(always)]
+fn trace_shadows<S: Simd>(
+    ps: &PacketScene,
+    scene: &Scene,
+    queue: &mut Queue,
+    radiance: &mut Radiance,
+    sink: &mut Sink,
+    count: usize,
+) {
+    debug_assert!(count <= S::W && count <= QUEUE);
+    let valid = S::M::from_bits(((1u64 << count) - 1) as u32);
+    let lit = match ps.flat {
+        Some(packs) => {
+            let (o, d) = (&queue.o, &queue.d);
+            let o = V3::new(S::F::load(&o[0]), S::F::load(&o[1]), S::F::load(&o[2]));
+            let d = V3::new(S::F::load(&d[0]), S::F::load(&d[1]), S::F::load(&d[2]));
+            let skip = S::U::load(&queue.skip);
+            valid
+                .and_not(flat::occluded::<S>(packs, o, d, skip, valid))
+                .bits()
+        }
+        None => {
+            let mut lit = 0u32;
+            for i in 0..count {
+                let (o, d) = (&queue.o, &queue.d);
+                let ray = Ray {
+                    o: Vec3::new(o[0][i], o[1][i], o[2][i]),
+                    d: Vec3::new(d[0][i], d[1][i], d[2][i]),
+                    t_max: 1.0,
+                };
+                if !scene.accel.occluded(&ray, Some(queue.skip[i])) {
+                    lit |= 1 << i;
+                }
+            }
+            lit
+        }
+    };
+    radiance.resolve(queue, count, lit, sink);
 }
 
 #[cfg(test)]
@@ -688,11 +729,42 @@ mod tests {
     use super::super::{render, Lanes, NoObserver, PassOptions, SamplerKind, Settings, Strategy};
     use crate::scene::{bundled, BuildLimits, SceneSource};
 
-    fn scene(name: &str) -> super::super::Scene {
-        SceneSource::from_json(bundled(name).expect("bundled scene"))
+    fn build(json: &str) -> super::super::Scene {
+        SceneSource::from_json(json)
             .and_then(|s| s.load(&BuildLimits::bundled()))
             .and_then(|l| l.build())
-            .expect("the bundled scene builds")
+            .expect("the scene builds")
+    }
+
+    /// The Cornell box with its short box replaced by a corrugated sheet of
+    /// 800 flat triangles: too many for the flat list, so rays go through
+    /// the tree lane by lane.
+    fn mesh_box() -> super::super::Scene {
+        let mut scene: serde_json::Value =
+            serde_json::from_str(bundled("cornell-box").expect("bundled scene")).unwrap();
+        let shapes = scene["shapes"].as_array_mut().unwrap();
+        let short = shapes.iter().position(|s| s["type"] == "cube").unwrap();
+        let n = 20;
+        let (mut positions, mut indices) = (Vec::new(), Vec::new());
+        for i in 0..=n {
+            for j in 0..=n {
+                let (x, z) = (i as f64 / n as f64, j as f64 / n as f64);
+                let y = 0.15 * ((i + j) % 2) as f64;
+                positions.push([0.6 * x, -0.9 + y, 0.1 + 0.6 * z]);
+            }
+        }
+        for i in 0..n {
+            for j in 0..n {
+                let a = i * (n + 1) + j;
+                indices.push([a, a + n + 1, a + 1]);
+                indices.push([a + 1, a + n + 1, a + n + 2]);
+            }
+        }
+        let material = shapes[short]["material"].clone();
+        shapes[short] = serde_json::json!({
+            "type": "mesh", "material": material, "positions": positions, "indices": indices,
+        });
+        build(&scene.to_string())
     }
 
     /// The packet loop renders the image the scalar loop renders: fed the
@@ -700,7 +772,19 @@ mod tests {
     /// the sums agree but for the order the f64 sums were added in.
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image() {
-        let scene = scene("cornell-box");
+        let flat = build(bundled("cornell-box").expect("bundled scene"));
+        assert!(flat.accel.flat_packs().is_some());
+        renders_the_scalar_loops_image(&flat);
+    }
+
+    #[test]
+    fn the_packet_loop_renders_the_scalar_loops_image_through_a_tree() {
+        let tree = mesh_box();
+        assert!(tree.accel.flat_packs().is_none());
+        renders_the_scalar_loops_image(&tree);
+    }
+
+    fn renders_the_scalar_loops_image(scene: &super::super::Scene) {
         let mut widths = vec![Lanes::Eight];
         if Lanes::avx512() {
             widths.push(Lanes::Sixteen);
@@ -735,10 +819,10 @@ mod tests {
                         lanes,
                         ..PassOptions::default()
                     };
-                    render(&scene, &settings, &options, &mut NoObserver).film
+                    render(scene, &settings, &options, &mut NoObserver).film
                 };
                 for &lanes in &widths {
-                    let kernel = super::super::tile::Kernel::new(&scene, &settings, lanes);
+                    let kernel = super::super::tile::Kernel::new(scene, &settings, lanes);
                     let want = if lanes == Lanes::Eight { 8 } else { 16 };
                     assert_eq!(kernel.lanes(), want, "the Cornell box renders with packets");
                 }
