@@ -679,6 +679,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
         let count = queue.len.min(w_lanes);
         trace_shadows::<S>(ps, scene, &mut queue, &mut radiance, &mut sink, count);
     }
+    debug_assert!(radiance.all_given(), "every path's sample reached the film");
     sink.bad
 }
 

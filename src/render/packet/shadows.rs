@@ -123,6 +123,11 @@ impl Radiance {
         }
     }
 
+    /// Whether no ended path waits for a shadow ray.
+    pub fn all_given(&self) -> bool {
+        self.ended == 0
+    }
+
     /// Lane `l` starts the path of tile item `item`.
     #[inline(always)]
     pub fn start(&mut self, l: usize, item: u32) {
