@@ -219,13 +219,13 @@ pub(super) fn closest<S: Simd>(
         for (l, edge) in edges.iter_mut().enumerate() {
             let x = test::<S>(&r, triangle(pack, l), best_t);
             let hit = x.hit & active;
-            if hit.any() {
-                best_t = S::F::select(hit, x.t_scaled / x.det, best_t);
-                prim = S::U::select(hit, S::U::splat(pack.ids[l]), prim);
-                bv = S::F::select(hit, x.v, bv);
-                bw = S::F::select(hit, x.w, bw);
-                bdet = S::F::select(hit, x.det, bdet);
-            }
+            // Unconditional: a branch on `hit` would be mispredicted for a
+            // third of the triangles (measured: 5-8% slower).
+            best_t = S::F::select(hit, x.t_scaled / x.det, best_t);
+            prim = S::U::select(hit, S::U::splat(pack.ids[l]), prim);
+            bv = S::F::select(hit, x.v, bv);
+            bw = S::F::select(hit, x.w, bw);
+            bdet = S::F::select(hit, x.det, bdet);
             *edge = (x.on_edge & active).bits();
             any_edge |= *edge;
         }
