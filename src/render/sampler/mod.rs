@@ -97,7 +97,8 @@ pub mod dims {
     pub const PIXEL: u32 = 0;
     /// Dimensions 2 and 3 are reserved for a lens.
     const CAMERA: u32 = 4;
-    /// Dimensions used per bounce: two 4D sets, the 2D warps in the first.
+    /// Dimensions used per bounce: two sets of four (each two 2D pairs of
+    /// the Sobol sampler), the 2D warps in the first.
     pub const PER_BOUNCE: u32 = 8;
 
     /// The point on a light (2D) at bounce `b`.

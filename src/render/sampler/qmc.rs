@@ -128,15 +128,17 @@ impl Sampler for Hammersley {
 }
 
 /// Owen-scrambled Sobol points (Burley 2020), seeded per pixel and padded in
-/// 4D sets: each set of four dimensions is a stratified 4D Sobol point set,
-/// independently shuffled from the others. The arithmetic is in
+/// 2D pairs: each pair of dimensions is a stratified 2D Sobol point set (a
+/// (0, 2)-sequence), independently shuffled from the others, computed four
+/// dimensions at a time. The arithmetic is in
 /// [`super::lanes`], shared with the packet path tracer.
 #[derive(Clone, Debug)]
 pub struct Sobol {
     seed: u64,
     pixel_key: u32,
     index: u32,
-    /// The last 4D set computed for the current sample (u32::MAX: none).
+    /// The last set of four dimensions computed for the current sample
+    /// (u32::MAX: none).
     set: u32,
     values: [f32; 4],
 }

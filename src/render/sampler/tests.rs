@@ -42,7 +42,8 @@ fn points<S: Sampler>(seed: u64, n: u32, pixel: u32, dim: u32) -> Vec<glam::Vec2
 fn sobol_pairs_are_0_2_nets() {
     // Every elementary interval of area 2^-m (2^a × 2^b cells, a + b = m)
     // holds exactly one of the first 2^m points, in the pixel dimensions and
-    // in the first pair of every 4D set, for any pixel.
+    // in the light point and the BSDF direction of every bounce (both pairs
+    // of every set of four dimensions), for any pixel.
     for m in [4u32, 6, 8, 10] {
         let n = 1u32 << m;
         for pixel in [0u32, 5, 1234] {
@@ -51,6 +52,9 @@ fn sobol_pairs_are_0_2_nets() {
                 dims::light_point(0),
                 dims::light_point(1),
                 dims::light_point(3),
+                dims::direction(0),
+                dims::direction(1),
+                dims::direction(3),
             ] {
                 let pts = points::<Sobol>(9, n, pixel, dim);
                 for a in 0..=m {
