@@ -57,28 +57,27 @@ pub fn owen_scramble_rev<U: Uint>(x: U, seed: U) -> U {
     x ^ (x * U::splat(0x53a2_2864))
 }
 
-/// Direction numbers of the first two Sobol dimensions for the 16 bits of
-/// an index, bit-reversed: `DIRECTIONS[bit][dim]`. Dimension 0 is van der
-/// Corput's (v_i = 2^(31−i)); dimension 1 has the primitive polynomial x + 1
-/// (Joe and Kuo's table: degree 1, m_1 = 1), so v_i = v_{i−1} ⊕ (v_{i−1} >> 1).
-const DIRECTIONS: [[u32; 2]; 16] = directions();
+/// Direction numbers of Sobol dimension 1 for the 16 bits of an index,
+/// bit-reversed: `DIRECTIONS[bit]`. Its primitive polynomial is x + 1 (Joe
+/// and Kuo's table: degree 1, m_1 = 1), so v_i = v_{i−1} ⊕ (v_{i−1} >> 1).
+/// (Dimension 0, van der Corput's, needs no table: its numbers are the
+/// index's own bits.)
+const DIRECTIONS: [u32; 16] = directions();
 
-const fn directions() -> [[u32; 2]; 16] {
-    let mut v = [[0u32; 2]; 16];
+const fn directions() -> [u32; 16] {
+    let mut v = [0u32; 16];
     let mut i = 0;
     while i < 16 {
-        v[i][0] = 1u32 << (31 - i);
-        v[i][1] = if i == 0 {
+        v[i] = if i == 0 {
             1u32 << 31
         } else {
-            v[i - 1][1] ^ (v[i - 1][1] >> 1)
+            v[i - 1] ^ (v[i - 1] >> 1)
         };
         i += 1;
     }
     let mut i = 0;
     while i < 16 {
-        v[i][0] = v[i][0].reverse_bits();
-        v[i][1] = v[i][1].reverse_bits();
+        v[i] = v[i].reverse_bits();
         i += 1;
     }
     v
@@ -107,13 +106,16 @@ pub fn sobol_4d<S: Simd>(pixel_key: S::U, index: S::U, set: S::U) -> [S::F; 4] {
         owen_scramble_rev(rev, hash32(seed ^ u(0x1b87_3593))),
     ];
     // Bit b of the index is bit 31 − b of the reversed value; its direction
-    // numbers are XORed in when it is set.
+    // numbers are XORed in when it is set. Dimension 0's numbers are 2^b
+    // (bit-reversed), so its sum is the shuffled index itself.
     let mut acc = [u(0); 4];
-    for (b, dirs) in DIRECTIONS.iter().enumerate() {
+    for (pair, sh) in shuffled.iter().enumerate() {
+        acc[2 * pair] = sh.reverse_bits() & u(0xffff);
+    }
+    for (b, &dir) in DIRECTIONS.iter().enumerate() {
         for (pair, sh) in shuffled.iter().enumerate() {
             let on = u(0) - ((*sh >> (31 - b as u32)) & u(1));
-            acc[2 * pair] = acc[2 * pair] ^ (on & u(dirs[0]));
-            acc[2 * pair + 1] = acc[2 * pair + 1] ^ (on & u(dirs[1]));
+            acc[2 * pair + 1] = acc[2 * pair + 1] ^ (on & u(dir));
         }
     }
     let keys = [0x912f_69ba, 0x174f_18ab, 0x691e_72ca, 0xb40c_c1b8];
