@@ -8,8 +8,8 @@
 //! interval and adds them in (see [`Farm::take_done`]: nothing is
 //! rewritten per batch), and feeds the merged film to the same observer a
 //! one-machine render reports to: progress, frames, the series and
-//! `/events` come out as they do on one machine. Every 10 s it
-//! checkpoints the film to `results` ([`Farm::checkpoint`]). Then it ends
+//! `/events` come out as they do on one machine. Every 16 merged batches
+//! (or minute) it checkpoints the film to `results` ([`Farm::checkpoint`]). Then it ends
 //! the job when its samples are all merged, its time is spent with no
 //! batch in flight, a cancel was asked for, or a worker could not build
 //! its scene — through the same end as a one-machine render (final image,
@@ -35,10 +35,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use uuid::Uuid;
 
-/// How often a running job's merged film is written to `results` (and
-/// the batches folded into it deleted): what a restarted server reads
-/// back, besides the batches merged since.
-const CHECKPOINT_EVERY: Duration = Duration::from_secs(10);
+/// A running job's merged film is written to `results` (and the batches
+/// folded into it deleted) once this many merged batches wait in the
+/// database, or [`CHECKPOINT_EVERY`] passed: a checkpoint writes one film
+/// for every 16 the workers wrote, at most, and a restarted server reads
+/// back at most 17 films of a job.
+const CHECKPOINT_BATCHES: usize = 16;
+/// The longest a merged batch waits in the database for a checkpoint.
+const CHECKPOINT_EVERY: Duration = Duration::from_secs(60);
 
 /// A running job as the coordinator follows it.
 struct Tracked {
@@ -196,7 +200,9 @@ async fn tick(
         // At the end the film is checkpointed only to be kept: otherwise
         // the end deletes `results` and the batches anyway.
         let ending = end.is_some() && state.store.keeps_results();
-        if !t.pending.is_empty() && (ending || t.checkpointed_at.elapsed() >= CHECKPOINT_EVERY) {
+        let due = t.pending.len() >= CHECKPOINT_BATCHES
+            || t.checkpointed_at.elapsed() >= CHECKPOINT_EVERY;
+        if !t.pending.is_empty() && (ending || due) {
             if let Err(e) = checkpoint(farm, id, t).await {
                 t.stale = true;
                 return Err(e);

@@ -14,9 +14,11 @@
 //!   locked with `SELECT … FOR UPDATE SKIP LOCKED` (claimers never wait
 //!   for each other's batches); a job's row is locked waiting (claimers of
 //!   one job take turns cutting ranges from it, a few statements each,
-//!   rather than passing over the job everyone should be on). A batch is sized by the worker to take about `--batch-s`
+//!   rather than passing over the job everyone should be on). A batch is sized by the worker to take at least `--batch-s`
 //!   seconds on it (its first batch of a job is 1 sample per pixel, to
-//!   measure).
+//!   measure), longer until moving it costs at most `--max-overhead` of
+//!   its render time, and no more than the worker's share of what is left
+//!   of the job beside the workers on it now.
 //! - While it renders it holds a **lease** (`lease_until`, on the
 //!   database's clock), renewed every third of it, and checks several
 //!   times a second that the job still runs (cancel) and the batch is
@@ -32,8 +34,8 @@
 //! - The server (`coordinator.rs`) **merges** done batches lazily: one
 //!   statement marks them `merged` and returns them, and they are added
 //!   to the job's film in memory, from which it publishes progress,
-//!   frames and events. Every 10 s (and
-//!   at the end with `--keep-results`) the film is written to the job's `results` row
+//!   frames and events. Once 16 merged batches wait (or a minute passed,
+//!   and at the end with `--keep-results`) the film is written to the job's `results` row
 //!   and the merged batches folded into it deleted, in one transaction.
 //!   So a batch is done, merged or in `results`, never two of them, and a
 //!   restarted server starts from `results` plus the merged batches. The
@@ -159,12 +161,21 @@ pub struct BatchStats {
     pub render_ms: u64,
 }
 
+/// What is left of a job when a worker cuts a batch from it.
+#[derive(Debug, Clone, Copy)]
+pub struct Left {
+    /// Samples per pixel not yet cut (None: no count, a time limit).
+    pub samples: Option<u64>,
+    /// Seconds of the time limit left (None: no time limit).
+    pub seconds: Option<f64>,
+    /// Batches of the job other workers are rendering now.
+    pub others: u32,
+}
+
 /// How a worker sizes the batches it cuts.
 pub trait Sizer {
-    /// Samples per pixel of the next batch of `job` for this worker, given
-    /// the samples left (None: no count, a time limit) and the seconds
-    /// left (None: no time limit).
-    fn size(&self, job: Uuid, samples_left: Option<u64>, seconds_left: Option<f64>) -> u32;
+    /// Samples per pixel of the next batch of `job` for this worker.
+    fn size(&self, job: Uuid, left: Left) -> u32;
 }
 
 /// The farm's queries on a PostgreSQL pool.
@@ -323,25 +334,34 @@ impl Farm {
         // the wait the row is checked again, and passed over if it no
         // longer qualifies.
         #[allow(clippy::type_complexity)]
-        let job: Option<(String, String, i64, Option<i64>, Option<i64>, Option<i64>, i64)> =
+        let job: Option<(String, String, i64, Option<i64>, Option<i64>, Option<i64>, i64, i64)> =
             sqlx::query_as(&format!(
                 "SELECT j.id, j.settings, j.next_sample, j.spp_target, j.time_limit_ms, \
-                 j.started_at, radiant_now_ms() FROM jobs j WHERE {OPEN_JOB} \
+                 j.started_at, radiant_now_ms(), \
+                 (SELECT COUNT(*) FROM batches b WHERE b.job_id = j.id AND b.status = 'claimed' \
+                  AND b.worker IS DISTINCT FROM $1) \
+                 FROM jobs j WHERE {OPEN_JOB} \
                  ORDER BY j.priority DESC, \
                  (SELECT COUNT(*) FROM batches b WHERE b.job_id = j.id AND b.status = 'claimed') ASC, \
                  j.seq ASC \
                  LIMIT 1 FOR UPDATE OF j"
             ))
+            .bind(worker)
             .fetch_optional(&mut *tx)
             .await?;
-        let Some((job, settings, next, target, limit_ms, started, now)) = job else {
+        let Some((job, settings, next, target, limit_ms, started, now, others)) = job else {
             tx.commit().await?;
             return Ok(Claimed::Idle);
         };
         let id: Uuid = job.parse().context("stored job id")?;
         let samples_left = target.map(|t| (t - next).max(0) as u64);
         let seconds_left = limit_ms.map(|l| (started.unwrap_or(now) + l - now) as f64 / 1000.0);
-        let count = sizer.size(id, samples_left, seconds_left).max(1);
+        let left = Left {
+            samples: samples_left,
+            seconds: seconds_left,
+            others: others.clamp(0, u32::MAX as i64) as u32,
+        };
+        let count = sizer.size(id, left).max(1);
         let count = samples_left.map_or(count, |l| count.min(l.min(u32::MAX as u64) as u32));
         // Sample indices are u32 (the samplers' index).
         let count = count.min((u32::MAX as i64 - next).clamp(0, u32::MAX as i64) as u32);

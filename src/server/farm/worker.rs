@@ -16,10 +16,11 @@
 //! the database is back, as long as no one else claimed it (its lease
 //! expired). Nothing is marked failed for it.
 
-use super::{BatchStats, Claim, Claimed, Farm, Sizer};
+use super::{BatchStats, Claim, Claimed, Farm, Left, Sizer};
 use crate::render::{self, Observer, Scene};
 use crate::scene::{BuildLimits, SceneSource};
 use anyhow::Context;
+use futures::FutureExt;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -56,12 +57,17 @@ pub struct WorkerArgs {
 /// `worker`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BatchArgs {
-    /// Aim for batches of about this many seconds of this machine's
+    /// Aim for batches of at least this many seconds of this machine's
     /// rendering (the first batch of a job is 1 sample per pixel, to
     /// measure). Smaller: a new urgent job starts sooner and a killed
     /// worker loses less; larger: fewer claims and film uploads.
     #[arg(long, default_value_t = 2.0)]
     pub batch_s: f64,
+    /// Lengthen batches (up to a minute) until claiming one and writing
+    /// it back, as measured on this worker, costs at most this fraction
+    /// of rendering it; 0 keeps them at `--batch-s`.
+    #[arg(long, default_value_t = 0.01)]
+    pub max_overhead: f64,
     /// Cut batches of exactly this many samples per pixel instead.
     #[arg(long)]
     pub batch_spp: Option<u32>,
@@ -75,6 +81,7 @@ impl Default for BatchArgs {
     fn default() -> Self {
         BatchArgs {
             batch_s: 2.0,
+            max_overhead: 0.01,
             batch_spp: None,
             lease_s: 10.0,
         }
@@ -86,6 +93,7 @@ pub struct Options {
     pub name: String,
     pub lease: Duration,
     pub batch_s: f64,
+    pub max_overhead: f64,
     pub batch_spp: Option<u32>,
     pub limits: BuildLimits,
 }
@@ -103,6 +111,11 @@ impl Options {
             name,
             lease: secs(b.lease_s, 0.5),
             batch_s: b.batch_s.clamp(0.01, 3600.0),
+            max_overhead: if b.max_overhead > 0.0 {
+                b.max_overhead.min(1.0)
+            } else {
+                0.0
+            },
             batch_spp: b.batch_spp.filter(|n| *n > 0),
             limits,
         }
@@ -146,28 +159,64 @@ impl Tally {
     }
 }
 
-/// Sizes batches from this worker's measured seconds per sample per pixel
-/// of each job.
+/// The longest batch the overhead budget may ask for: an urgent job waits
+/// at most about this long for a worker busy with another.
+const LONGEST_BATCH_S: f64 = 60.0;
+
+/// What this worker measured of a job.
+#[derive(Default, Clone, Copy)]
+struct Measures {
+    /// Seconds per sample per pixel of rendering.
+    per_spp: Option<f64>,
+    /// Seconds spent claiming a batch and writing it back (a running
+    /// mean), whatever the batch's size: the film moves whole.
+    moving: Option<f64>,
+}
+
+/// Sizes batches from what this worker measured of each job.
 struct Measured<'a> {
     opts: &'a Options,
-    per_spp: &'a HashMap<Uuid, f64>,
+    jobs: &'a HashMap<Uuid, Measures>,
 }
 
 impl Sizer for Measured<'_> {
-    fn size(&self, job: Uuid, samples_left: Option<u64>, seconds_left: Option<f64>) -> u32 {
+    fn size(&self, job: Uuid, left: Left) -> u32 {
         if let Some(n) = self.opts.batch_spp {
             return n;
         }
-        let Some(&per) = self.per_spp.get(&job) else {
+        let m = self.jobs.get(&job).copied().unwrap_or_default();
+        let Some(per) = m.per_spp else {
             return 1;
         };
-        let mut secs = self.opts.batch_s;
-        if let Some(left) = seconds_left {
-            secs = secs.min(left.max(0.0));
+        let spp = |secs: f64| (secs / per.max(1e-9)).floor().clamp(1.0, u32::MAX as f64) as u32;
+        let mut n = spp(batch_seconds(self.opts, m.moving, left));
+        if let Some(l) = left.samples {
+            // No more than this worker's share of what is left, beside
+            // the workers rendering the job now: a short job is spread
+            // over them instead of going whole to the first that asks.
+            // But not below `--batch-s`: shares of shares would end a job
+            // in ever smaller batches.
+            let share = l.div_ceil(left.others as u64 + 1).min(u32::MAX as u64) as u32;
+            n = n
+                .min(share.max(spp(self.opts.batch_s)))
+                .min(l.min(u32::MAX as u64) as u32);
         }
-        let n = (secs / per.max(1e-9)).floor().clamp(1.0, u32::MAX as f64) as u32;
-        samples_left.map_or(n, |l| n.min(l.min(u32::MAX as u64) as u32))
+        n
     }
+}
+
+/// How long the next batch should render: `--batch-s`, lengthened (up to
+/// [`LONGEST_BATCH_S`]) until moving it costs at most `--max-overhead` of
+/// its render time, and no longer than the time limit left.
+fn batch_seconds(opts: &Options, moving: Option<f64>, left: Left) -> f64 {
+    let mut secs = opts.batch_s;
+    if let (Some(m), true) = (moving, opts.max_overhead > 0.0) {
+        secs = secs.max((m / opts.max_overhead).min(LONGEST_BATCH_S));
+    }
+    if let Some(l) = left.seconds {
+        secs = secs.min(l.max(0.0));
+    }
+    secs
 }
 
 /// Stops a render at its next tile.
@@ -197,15 +246,20 @@ pub async fn work(
     tally: Arc<Tally>,
 ) {
     let mut scenes: HashMap<Uuid, Arc<Scene>> = HashMap::new();
-    let mut per_spp: HashMap<Uuid, f64> = HashMap::new();
+    let mut measures: HashMap<Uuid, Measures> = HashMap::new();
     let mut wait = Duration::from_millis(100);
     let mut away = false;
-    let mut writing: Option<tokio::task::JoinHandle<()>> = None;
+    let mut writing: Option<tokio::task::JoinHandle<Option<Moved>>> = None;
     while !*stop.borrow() {
+        if writing.as_ref().is_some_and(|w| w.is_finished()) {
+            if let Some(Ok(Some(m))) = writing.take().and_then(|w| w.now_or_never()) {
+                m.record(&mut measures);
+            }
+        }
         let t0 = Instant::now();
         let sizer = Measured {
             opts: &opts,
-            per_spp: &per_spp,
+            jobs: &measures,
         };
         match farm.claim(&opts.name, opts.lease, &sizer).await {
             Ok(got) => {
@@ -215,22 +269,26 @@ pub async fn work(
                 wait = Duration::from_millis(100);
                 match got {
                     Claimed::Batch(c) => {
-                        Tally::add(&tally.claim_us, t0.elapsed());
+                        let claimed = t0.elapsed();
+                        Tally::add(&tally.claim_us, claimed);
                         let job = c.job;
                         if scenes.len() > 4 && !scenes.contains_key(&job) {
                             scenes.clear();
-                            per_spp.clear();
+                            measures.clear();
                         }
                         match run_batch(&farm, &pool, &opts, &mut scenes, c, &mut stop, &tally)
                             .await
                         {
-                            Some(done) => {
-                                per_spp.insert(job, done.secs_per_spp);
+                            Some(mut done) => {
+                                done.claim_s = claimed.as_secs_f64();
+                                measures.entry(job).or_default().per_spp = Some(done.secs_per_spp);
                                 // One write-back in flight at most: the
                                 // next batch renders while this one goes.
                                 if let Some(p) = writing.take() {
                                     let t1 = Instant::now();
-                                    let _ = p.await;
+                                    if let Ok(Some(m)) = p.await {
+                                        m.record(&mut measures);
+                                    }
                                     Tally::add(&tally.wait_us, t1.elapsed());
                                 }
                                 writing = Some(tokio::spawn(write_back(
@@ -270,6 +328,22 @@ pub async fn work(
     }
 }
 
+/// What moving one batch of a job cost: its claim and its write-back.
+struct Moved {
+    job: Uuid,
+    secs: f64,
+}
+
+impl Moved {
+    /// Folds this into the job's running mean (half the weight on the
+    /// newest, so a database that slows down is followed within a few
+    /// batches).
+    fn record(&self, jobs: &mut HashMap<Uuid, Measures>) {
+        let m = jobs.entry(self.job).or_default();
+        m.moving = Some(m.moving.map_or(self.secs, |old| 0.5 * (old + self.secs)));
+    }
+}
+
 /// A rendered batch, to be written back.
 struct Rendered {
     claim: Claim,
@@ -277,6 +351,8 @@ struct Rendered {
     stats: BatchStats,
     /// Seconds per sample per pixel it took.
     secs_per_spp: f64,
+    /// Seconds its claim took.
+    claim_s: f64,
 }
 
 /// Renders one claimed batch (None when the job cannot be rendered here or
@@ -380,6 +456,7 @@ async fn run_batch(
     Tally::add(&tally.render_us, render_time);
     Some(Rendered {
         secs_per_spp: render_time.as_secs_f64() / c.count.max(1) as f64,
+        claim_s: 0.0,
         claim: c,
         sums,
         stats,
@@ -387,25 +464,34 @@ async fn run_batch(
 }
 
 /// Writes a rendered batch back, retrying with backoff while the database
-/// is away (unless the worker stops meanwhile).
-async fn write_back(farm: Farm, r: Rendered, mut stop: watch::Receiver<bool>, tally: Arc<Tally>) {
+/// is away (unless the worker stops meanwhile); what moving it cost, when
+/// it went without a retry.
+async fn write_back(
+    farm: Farm,
+    r: Rendered,
+    mut stop: watch::Receiver<bool>,
+    tally: Arc<Tally>,
+) -> Option<Moved> {
     let c = &r.claim;
     let t0 = Instant::now();
     let mut wait = Duration::from_millis(100);
+    let mut retried = false;
     let written = loop {
         match farm.complete(c, &r.sums, r.stats).await {
             Ok(w) => break w,
             Err(e) if *stop.borrow() => {
                 tracing::warn!(error = %e, "stopping with a batch not written back; it will be rendered again");
-                return;
+                return None;
             }
             Err(e) => {
                 tracing::warn!(error = %e, "cannot write a batch back; retrying");
+                retried = true;
                 backoff(&mut wait, &mut stop).await;
             }
         }
     };
-    Tally::add(&tally.write_us, t0.elapsed());
+    let took = t0.elapsed();
+    Tally::add(&tally.write_us, took);
     if written {
         tally.batches.fetch_add(1, Ordering::Relaxed);
         tally.samples.fetch_add(c.count as u64, Ordering::Relaxed);
@@ -416,6 +502,11 @@ async fn write_back(farm: Farm, r: Rendered, mut stop: watch::Receiver<bool>, ta
         tally.lost.fetch_add(1, Ordering::Relaxed);
         tracing::info!(job = %c.job, first = c.first, count = c.count, "batch no longer ours; dropped");
     }
+    // An outage's wait is not what moving a batch costs.
+    (!retried).then_some(Moved {
+        job: c.job,
+        secs: r.claim_s + took.as_secs_f64(),
+    })
 }
 
 enum Failure {
@@ -515,4 +606,76 @@ fn default_name() -> String {
         .filter(|h| !h.is_empty())
         .unwrap_or_else(|| "worker".into());
     format!("{host}:{}", std::process::id())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts(batch_s: f64, max_overhead: f64) -> Options {
+        let b = BatchArgs {
+            batch_s,
+            max_overhead,
+            ..BatchArgs::default()
+        };
+        Options::new("w".into(), &b, BuildLimits::default())
+    }
+
+    const ANY: Left = Left {
+        samples: None,
+        seconds: None,
+        others: 0,
+    };
+
+    #[test]
+    fn batches_grow_until_moving_them_is_within_the_budget() {
+        let o = opts(2.0, 0.01);
+        // Unmeasured, or cheap to move: --batch-s.
+        assert_eq!(batch_seconds(&o, None, ANY), 2.0);
+        assert_eq!(batch_seconds(&o, Some(0.005), ANY), 2.0);
+        // 0.1 s to move at a 1% budget: 10 s of rendering.
+        assert!((batch_seconds(&o, Some(0.1), ANY) - 10.0).abs() < 1e-9);
+        // A slow database does not stall urgent jobs behind hour-long batches.
+        assert_eq!(batch_seconds(&o, Some(30.0), ANY), LONGEST_BATCH_S);
+        // No budget: --batch-s whatever moving costs.
+        assert_eq!(batch_seconds(&opts(2.0, 0.0), Some(1.0), ANY), 2.0);
+        // The time limit still bounds it.
+        let left = Left {
+            seconds: Some(3.0),
+            ..ANY
+        };
+        assert_eq!(batch_seconds(&o, Some(0.1), left), 3.0);
+    }
+
+    #[test]
+    fn a_short_job_is_shared_with_the_workers_on_it() {
+        let o = opts(2.0, 0.01);
+        let job = Uuid::nil();
+        let jobs = HashMap::from([(
+            job,
+            Measures {
+                per_spp: Some(0.01),
+                moving: Some(0.1),
+            },
+        )]);
+        let sizer = Measured {
+            opts: &o,
+            jobs: &jobs,
+        };
+        // 10 s at 0.01 s per spp: 1000 spp, when no one else renders it.
+        let left = |samples, others| Left {
+            samples: Some(samples),
+            seconds: None,
+            others,
+        };
+        assert_eq!(sizer.size(job, left(5000, 0)), 1000);
+        assert_eq!(sizer.size(job, left(124, 0)), 124);
+        // Three others on it: a quarter of what is left, rounded up...
+        assert_eq!(sizer.size(job, left(1250, 3)), 313);
+        // ...but not less than --batch-s (2 s: 200 spp), nor than is left.
+        assert_eq!(sizer.size(job, left(400, 3)), 200);
+        assert_eq!(sizer.size(job, left(124, 3)), 124);
+        // A job this worker has not measured: one sample per pixel.
+        assert_eq!(sizer.size(Uuid::from_u128(1), left(5000, 0)), 1);
+    }
 }
