@@ -24,6 +24,10 @@ use glam::Vec2;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+/// Paths a chunk renders between two looks for a cancel (a few
+/// milliseconds of one thread's work).
+const SAMPLES_PER_CHECK: usize = 8192;
+
 /// What a pass did.
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct PassTotals {
@@ -127,8 +131,8 @@ impl<'a> Kernel<'a> {
     }
 
     /// Samples `s0..s0 + n` of every pixel of `film`, chunks in parallel.
-    /// Each chunk's sample count grows by `n` when it is done; the film's
-    /// count is the caller's to update.
+    /// Each chunk's sample count grows by the samples it took (`n`, unless
+    /// the pass was cancelled); the film's count is the caller's to update.
     pub fn pass(&self, film: &mut Film, s0: u32, n: u32, observer: &dyn Observer) -> PassTotals {
         self.pass_by_chunk(film, |_, _| (s0, n), observer)
     }
@@ -163,17 +167,24 @@ impl<'a> Kernel<'a> {
         let counts = &mut film.chunk_spp;
         let work = |ci: usize, chunk: &mut [Accum], diff: &mut [[f32; 3]], count: &mut u32| {
             let (s0, n) = span(ci, *count);
-            if n == 0 {
-                return;
-            }
-            if cancel.load(Ordering::Relaxed) || observer.cancelled() {
-                cancel.store(true, Ordering::Relaxed);
-                return;
-            }
+            // A chunk's samples go in runs of about SAMPLES_PER_CHECK
+            // paths, a cancel looked for before each: a farm batch of
+            // thousands of samples per pixel still stops within
+            // milliseconds. A pixel's samples are still taken in order.
+            let run = (SAMPLES_PER_CHECK / chunk.len().max(1)).max(1) as u32;
+            let mut done = 0;
             let mut c = Counters::default();
-            let bad = (self.tile)(self, ci, chunk, diff, s0, n, &mut c);
-            *count += n;
-            nan.fetch_add(bad, Ordering::Relaxed);
+            while done < n {
+                if cancel.load(Ordering::Relaxed) || observer.cancelled() {
+                    cancel.store(true, Ordering::Relaxed);
+                    break;
+                }
+                let m = run.min(n - done);
+                let bad = (self.tile)(self, ci, chunk, diff, s0 + done, m, &mut c);
+                *count += m;
+                done += m;
+                nan.fetch_add(bad, Ordering::Relaxed);
+            }
             rays.fetch_add(c.rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
         };
