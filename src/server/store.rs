@@ -166,6 +166,20 @@ ALTER TABLE results ALTER COLUMN sums SET STORAGE EXTERNAL;
 ALTER TABLE files ALTER COLUMN bytes SET STORAGE EXTERNAL;
 CREATE OR REPLACE FUNCTION radiant_now_ms() RETURNS BIGINT
     LANGUAGE sql VOLATILE AS $$ SELECT (extract(epoch FROM clock_timestamp()) * 1000)::BIGINT $$;
+-- A job that stops rendering (a cancel asked for, a failure, its end) is
+-- announced on the channel `radiant_job_stop` (payload: its id) when the
+-- change commits: workers rendering it stop at once instead of at their
+-- next poll.
+CREATE OR REPLACE FUNCTION radiant_job_stopped() RETURNS trigger LANGUAGE plpgsql AS $$
+BEGIN
+    PERFORM pg_notify('radiant_job_stop', NEW.id);
+    RETURN NULL;
+END $$;
+CREATE OR REPLACE TRIGGER radiant_job_stopped AFTER UPDATE ON jobs FOR EACH ROW
+    WHEN ((NEW.cancel_requested AND NOT OLD.cancel_requested)
+        OR (NEW.failure IS NOT NULL AND OLD.failure IS NULL)
+        OR (NEW.status IS DISTINCT FROM OLD.status AND NEW.status NOT IN ('queued', 'running')))
+    EXECUTE FUNCTION radiant_job_stopped();
 "#;
 
 /// The advisory lock that serializes schema creation (workers and the

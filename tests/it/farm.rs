@@ -223,6 +223,17 @@ async fn a_server_killed_and_started_again_loses_nothing() {
 async fn cancel_stops_every_workers_batch_and_an_urgent_job_goes_first() {
     let (url, pool) = fresh_database("cancel").await;
     let server = serve_farm(&url, &temp_dir("farm-cancel"), &["--no-render"]);
+    // Every new batch: its job, its worker and when, on the database's clock.
+    sqlx::raw_sql(
+        "CREATE TABLE claim_log (job_id TEXT, worker TEXT, at BIGINT); \
+         CREATE FUNCTION log_claim() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN \
+           INSERT INTO claim_log VALUES (NEW.job_id, NEW.worker, radiant_now_ms()); \
+           RETURN NEW; END $$; \
+         CREATE TRIGGER log_claim AFTER INSERT ON batches FOR EACH ROW EXECUTE FUNCTION log_claim();",
+    )
+    .execute(&pool)
+    .await
+    .unwrap();
     // Batches far longer than the test: only a cancel frees the workers.
     let flags = ["--threads", "1", "--batch-spp", "60000", "--lease-s", "30"];
     let _a = worker(&url, "a", &flags);
@@ -238,6 +249,23 @@ async fn cancel_stops_every_workers_batch_and_an_urgent_job_goes_first() {
         Duration::from_secs(30),
     )
     .await;
+    // Two urgent jobs wait for the busy workers, each a batch of seconds:
+    // a worker freed by the cancel takes one, and cannot take both.
+    let mut urgent = Vec::new();
+    for _ in 0..2 {
+        let mut body = cornell(2000, 64);
+        body["priority"] = json!(5);
+        urgent.push(
+            submit(&server.base, &body).await["id"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    let canceled_at: i64 = sqlx::query_scalar("SELECT radiant_now_ms()")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
     for j in [big_id, other["id"].as_str().unwrap()] {
         let resp = reqwest::Client::new()
             .delete(format!("{}/v1/jobs/{j}", server.base))
@@ -246,18 +274,53 @@ async fn cancel_stops_every_workers_batch_and_an_urgent_job_goes_first() {
             .unwrap();
         assert!(resp.status() == 200 || resp.status() == 202);
     }
-    let t0 = Instant::now();
-    // Only workers that stopped their 60000-sample batches can render it.
-    let small = submit(
-        &server.base,
-        &json!({"scene": "cornell-box", "priority": 5,
-            "settings": {"spp": 2, "resolution": [16, 16]}}),
+    // Only workers that stopped their 60000-sample batches can take them.
+    wait_db(
+        &pool,
+        &format!(
+            "SELECT COUNT(DISTINCT worker) = 2 FROM claim_log WHERE job_id IN ('{}', '{}')",
+            urgent[0], urgent[1]
+        ),
+        Duration::from_secs(30),
     )
     .await;
-    let small_id = small["id"].as_str().unwrap();
-    wait_status(&server.base, small_id, "completed", Duration::from_secs(30)).await;
-    eprintln!("cancel to the next job completed: {:?}", t0.elapsed());
+    let taken: Vec<(String, i64)> = sqlx::query_as(
+        "SELECT worker, MIN(at) FROM claim_log WHERE at >= $1 GROUP BY worker ORDER BY worker",
+    )
+    .bind(canceled_at)
+    .fetch_all(&pool)
+    .await
+    .unwrap();
+    eprintln!("from the cancel to each worker's next claim: {taken:?} − {canceled_at} ms");
+    assert_eq!(taken.len(), 2, "{taken:?}");
+    for (w, at) in &taken {
+        // The cancel is announced (LISTEN/NOTIFY) and the render stops at
+        // its next tile: the issue's "within a second", on the database's
+        // clock, from before the cancel was asked for to the next claim.
+        assert!(
+            at - canceled_at < 1000,
+            "worker {w} took its next batch {} ms after the cancel",
+            at - canceled_at
+        );
+    }
+    let claimed: Vec<String> =
+        sqlx::query_scalar("SELECT job_id FROM claim_log WHERE at >= $1 ORDER BY at")
+            .bind(canceled_at)
+            .fetch_all(&pool)
+            .await
+            .unwrap();
+    assert!(
+        claimed.iter().all(|j| urgent.contains(j)),
+        "after the cancel the urgent jobs went first: {claimed:?}"
+    );
     assert_eq!(job(&server.base, big_id).await["status"], "canceled");
+    for j in &urgent {
+        reqwest::Client::new()
+            .delete(format!("{}/v1/jobs/{j}", server.base))
+            .send()
+            .await
+            .unwrap();
+    }
 }
 
 /// Holds the final image's write (`INSERT INTO files` of an `image.png`)

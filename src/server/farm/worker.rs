@@ -5,8 +5,11 @@
 //! One loop per process: a batch is rendered by every thread of the
 //! process's rayon pool (tiles in parallel), so one batch at a time keeps
 //! them all busy. While it renders, a second task renews the lease every
-//! third of it and asks four times a second whether the job still runs
-//! (cancel reaches the render at its next tile). A rendered batch is
+//! third of it and stops the render (at its next tile) when the job stops:
+//! a cancel, a failure or its end is announced by the database
+//! (`LISTEN radiant_job_stop`, see [`listen_for_stops`]), and once a
+//! second the loop asks too, for an announcement lost while the
+//! listener's connection was down. A rendered batch is
 //! written back by a task of its own while the loop claims and renders
 //! the next one (one write in flight at most: the next write waits for
 //! it), so the render threads wait only for claims.
@@ -26,7 +29,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use tokio::sync::{broadcast, watch};
 use uuid::Uuid;
 
 /// Options of `radiant worker`.
@@ -236,6 +239,60 @@ async fn backoff(wait: &mut Duration, stop: &mut watch::Receiver<bool>) {
     *wait = (*wait * 2).min(Duration::from_secs(5));
 }
 
+/// The channel a trigger on `jobs` announces stopped jobs on (payload:
+/// the job's id).
+const STOP_CHANNEL: &str = "radiant_job_stop";
+
+/// How often a render asks whether its job still runs, besides the
+/// announcements.
+const POLL_JOB: Duration = Duration::from_secs(1);
+
+/// Passes on the ids of jobs the database announces stopped, until `stop`;
+/// reconnects (with backoff) when the connection is lost.
+async fn listen_for_stops(
+    farm: Farm,
+    stopped: broadcast::Sender<Uuid>,
+    mut stop: watch::Receiver<bool>,
+) {
+    let mut wait = Duration::from_millis(100);
+    while !*stop.borrow() {
+        let listening = async {
+            let mut l = sqlx::postgres::PgListener::connect_with(&farm.pool).await?;
+            l.listen(STOP_CHANNEL).await?;
+            Ok::<_, sqlx::Error>(l)
+        };
+        let mut l = match listening.await {
+            Ok(l) => l,
+            Err(e) => {
+                tracing::debug!(error = %e, "cannot listen for stopped jobs; retrying");
+                backoff(&mut wait, &mut stop).await;
+                continue;
+            }
+        };
+        wait = Duration::from_millis(100);
+        loop {
+            tokio::select! {
+                n = l.try_recv() => match n {
+                    Ok(Some(n)) => {
+                        if let Ok(id) = n.payload().parse() {
+                            let _ = stopped.send(id);
+                        }
+                    }
+                    // The connection was lost and is back: what was
+                    // announced meanwhile is lost, the polls cover it.
+                    Ok(None) => {}
+                    Err(e) => {
+                        tracing::debug!(error = %e, "lost the listener's connection");
+                        break;
+                    }
+                },
+                _ = super::stopped(&mut stop) => return,
+            }
+        }
+        backoff(&mut wait, &mut stop).await;
+    }
+}
+
 /// Claims and renders batches until `stop` turns true; a batch being
 /// rendered then is let go of (the next claimer takes it at once).
 pub async fn work(
@@ -245,6 +302,8 @@ pub async fn work(
     mut stop: watch::Receiver<bool>,
     tally: Arc<Tally>,
 ) {
+    let (stops, _) = broadcast::channel(64);
+    tokio::spawn(listen_for_stops(farm.clone(), stops.clone(), stop.clone()));
     let mut scenes: HashMap<Uuid, Arc<Scene>> = HashMap::new();
     let mut measures: HashMap<Uuid, Measures> = HashMap::new();
     let mut wait = Duration::from_millis(100);
@@ -276,9 +335,19 @@ pub async fn work(
                             scenes.clear();
                             measures.clear();
                         }
-                        match run_batch(&farm, &pool, &opts, &mut scenes, c, &mut stop, &tally)
-                            .await
-                        {
+                        let ran = run_batch(
+                            &farm,
+                            &pool,
+                            &opts,
+                            &mut scenes,
+                            c,
+                            Halts {
+                                stop: &mut stop,
+                                jobs: stops.subscribe(),
+                            },
+                            &tally,
+                        );
+                        match ran.await {
                             Some(mut done) => {
                                 done.claim_s = claimed.as_secs_f64();
                                 measures.entry(job).or_default().per_spp = Some(done.secs_per_spp);
@@ -355,6 +424,13 @@ struct Rendered {
     claim_s: f64,
 }
 
+/// What stops a render: the worker stopping, or its job.
+struct Halts<'a> {
+    stop: &'a mut watch::Receiver<bool>,
+    /// Jobs the database announced stopped.
+    jobs: broadcast::Receiver<Uuid>,
+}
+
 /// Renders one claimed batch (None when the job cannot be rendered here or
 /// the batch did not finish).
 async fn run_batch(
@@ -363,9 +439,13 @@ async fn run_batch(
     opts: &Options,
     scenes: &mut HashMap<Uuid, Arc<Scene>>,
     c: Claim,
-    stop: &mut watch::Receiver<bool>,
+    halts: Halts<'_>,
     tally: &Tally,
 ) -> Option<Rendered> {
+    let Halts {
+        stop,
+        jobs: mut stopped_jobs,
+    } = halts;
     let job = c.job;
     let scene = match scenes.get(&job) {
         Some(s) => s.clone(),
@@ -420,6 +500,8 @@ async fn run_batch(
     let mut tick = tokio::time::interval(Duration::from_millis(250));
     let renew_every = opts.lease / 3;
     let mut renewed = Instant::now();
+    let mut polled = Instant::now();
+    let mut listening = true;
     let mut stopping = false;
     let rendered = loop {
         tokio::select! {
@@ -434,12 +516,24 @@ async fn run_batch(
                         Err(e) => tracing::debug!(error = %e, "cannot renew the lease"),
                     }
                 }
-                match farm.should_go_on(&c).await {
-                    Ok(false) => halt.store(true, Ordering::Relaxed),
-                    Ok(true) => {}
-                    Err(e) => tracing::debug!(error = %e, "cannot check the job"),
+                if polled.elapsed() >= POLL_JOB {
+                    polled = Instant::now();
+                    match farm.should_go_on(&c).await {
+                        Ok(false) => halt.store(true, Ordering::Relaxed),
+                        Ok(true) => {}
+                        Err(e) => tracing::debug!(error = %e, "cannot check the job"),
+                    }
                 }
             }
+            r = stopped_jobs.recv(), if listening => match r {
+                Ok(id) if id == c.job => halt.store(true, Ordering::Relaxed),
+                Ok(_) => {}
+                // Announcements were missed: ask at the next tick.
+                Err(broadcast::error::RecvError::Lagged(_)) => {
+                    polled = polled.checked_sub(POLL_JOB).unwrap_or(polled);
+                }
+                Err(broadcast::error::RecvError::Closed) => listening = false,
+            },
             _ = super::stopped(stop), if !stopping => {
                 stopping = true;
                 halt.store(true, Ordering::Relaxed);
