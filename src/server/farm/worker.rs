@@ -252,16 +252,17 @@ const POLL_JOB: Duration = Duration::from_secs(1);
 async fn listen_for_stops(
     farm: Farm,
     stopped: broadcast::Sender<Uuid>,
+    listening: watch::Sender<bool>,
     mut stop: watch::Receiver<bool>,
 ) {
     let mut wait = Duration::from_millis(100);
     while !*stop.borrow() {
-        let listening = async {
+        let connect = async {
             let mut l = sqlx::postgres::PgListener::connect_with(&farm.pool).await?;
             l.listen(STOP_CHANNEL).await?;
             Ok::<_, sqlx::Error>(l)
         };
-        let mut l = match listening.await {
+        let mut l = match connect.await {
             Ok(l) => l,
             Err(e) => {
                 tracing::debug!(error = %e, "cannot listen for stopped jobs; retrying");
@@ -270,6 +271,7 @@ async fn listen_for_stops(
             }
         };
         wait = Duration::from_millis(100);
+        listening.send_replace(true);
         loop {
             tokio::select! {
                 n = l.try_recv() => match n {
@@ -303,7 +305,16 @@ pub async fn work(
     tally: Arc<Tally>,
 ) {
     let (stops, _) = broadcast::channel(64);
-    tokio::spawn(listen_for_stops(farm.clone(), stops.clone(), stop.clone()));
+    let (listening, mut heard) = watch::channel(false);
+    tokio::spawn(listen_for_stops(
+        farm.clone(),
+        stops.clone(),
+        listening,
+        stop.clone(),
+    ));
+    // Claim once listening (or after a few seconds without: the polls
+    // cover a listener that cannot connect yet).
+    let _ = tokio::time::timeout(Duration::from_secs(5), heard.wait_for(|l| *l)).await;
     let mut scenes: HashMap<Uuid, Arc<Scene>> = HashMap::new();
     let mut measures: HashMap<Uuid, Measures> = HashMap::new();
     let mut wait = Duration::from_millis(100);
@@ -315,6 +326,9 @@ pub async fn work(
                 m.record(&mut measures);
             }
         }
+        // Listening before the claim: a stop announced between the claim
+        // and the render is not missed.
+        let stopped_jobs = stops.subscribe();
         let t0 = Instant::now();
         let sizer = Measured {
             opts: &opts,
@@ -343,7 +357,7 @@ pub async fn work(
                             c,
                             Halts {
                                 stop: &mut stop,
-                                jobs: stops.subscribe(),
+                                jobs: stopped_jobs,
                             },
                             &tally,
                         );
