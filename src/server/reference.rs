@@ -125,47 +125,65 @@ pub async fn check(
     Ok(())
 }
 
+/// Why a job has no reference image.
+#[derive(Debug)]
+pub enum LoadError {
+    /// It is not there, or not an image: the job cannot have it.
+    Unavailable(String),
+    /// The store did not answer (a database away): it may be there later.
+    Store(String),
+}
+
+impl std::fmt::Display for LoadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LoadError::Unavailable(m) | LoadError::Store(m) => f.write_str(m),
+        }
+    }
+}
+
 /// Loads the image when the job starts. `job_status` tells the state of a
 /// referenced job; the error says why there is no image.
 pub async fn load(
     store: &Store,
     spec: &ReferenceSpec,
     job_status: Option<Status>,
-) -> Result<Image, String> {
+) -> Result<Image, LoadError> {
+    use LoadError::{Store as Away, Unavailable};
     let (bytes, what): (Vec<u8>, String) = match spec {
         ReferenceSpec::Bundled(name) => {
             let r = crate::scene::bundled_reference(name)
-                .ok_or_else(|| format!("no bundled reference named {name:?}"))?;
+                .ok_or_else(|| Unavailable(format!("no bundled reference named {name:?}")))?;
             (r.exr.to_vec(), format!("bundled reference {name}"))
         }
         ReferenceSpec::Upload(id) => {
             let what = format!("uploaded reference {id}");
             match store.get_file(&upload_key(*id)).await {
                 Ok(Some(b)) => (b, what),
-                Ok(None) => return Err(format!("{what}: it is not in the store")),
-                Err(e) => return Err(format!("{what}: {e:#}")),
+                Ok(None) => return Err(Unavailable(format!("{what}: it is not in the store"))),
+                Err(e) => return Err(Away(format!("{what}: {e:#}"))),
             }
         }
         ReferenceSpec::Job(id) => {
             if job_status != Some(Status::Completed) {
-                return Err(format!(
+                return Err(Unavailable(format!(
                     "the reference job {id} did not complete (it is {})",
                     job_status.map_or("gone", Status::as_str)
-                ));
+                )));
             }
             let what = format!("the image of reference job {id}");
             match store.get_file(&format!("jobs/{id}/image.exr")).await {
                 Ok(Some(b)) => (b, what),
-                Ok(None) => return Err(format!("{what}: it is not in the store")),
-                Err(e) => return Err(format!("{what}: {e:#}")),
+                Ok(None) => return Err(Unavailable(format!("{what}: it is not in the store"))),
+                Err(e) => return Err(Away(format!("{what}: {e:#}"))),
             }
         }
     };
     tokio::task::spawn_blocking(move || {
-        crate::image::decode_exr(&bytes).map_err(|e| format!("{what}: {e}"))
+        crate::image::decode_exr(&bytes).map_err(|e| Unavailable(format!("{what}: {e}")))
     })
     .await
-    .map_err(|e| e.to_string())?
+    .map_err(|e| Unavailable(e.to_string()))?
 }
 
 /// The bundled references, for `GET /v1/references`.

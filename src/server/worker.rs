@@ -232,7 +232,8 @@ async fn run_job(state: &AppState, job: Claimed) {
         None => Ok(None),
         Some(spec) => reference::load(&state.store, spec, ref_status)
             .await
-            .map(Some),
+            .map(Some)
+            .map_err(|e| e.to_string()),
     };
     let scene = SceneToRun {
         prepared: live.take_prepared(state),

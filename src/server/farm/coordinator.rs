@@ -259,7 +259,10 @@ async fn track(
                 );
                 fail(farm, id, "reference_unavailable", message).await?;
             }
-            Err(message) => fail(farm, id, "reference_unavailable", message).await?,
+            // The database is away: the next tick tries again (the job
+            // is not failed for it).
+            Err(reference::LoadError::Store(message)) => anyhow::bail!(message),
+            Err(e) => fail(farm, id, "reference_unavailable", e.to_string()).await?,
         }
     }
     let merge_every = state.config.frame_interval;
