@@ -7,7 +7,7 @@
 //! them all busy. While it renders, a second task renews the lease every
 //! third of it and stops the render (at its next tile) when the job stops:
 //! a cancel, a failure or its end is announced by the database
-//! (`LISTEN radiant_job_stop`, see [`listen_for_stops`]), and once a
+//! (`LISTEN radiant_job_stop`, see `listen_for_stops`), and once a
 //! second the loop asks too, for an announcement lost while the
 //! listener's connection was down. A rendered batch is
 //! written back by a task of its own while the loop claims and renders
