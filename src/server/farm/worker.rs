@@ -362,8 +362,7 @@ pub async fn work(
                             &tally,
                         );
                         match ran.await {
-                            Some(mut done) => {
-                                done.claim_s = claimed.as_secs_f64();
+                            Some(done) => {
                                 measures.entry(job).or_default().per_spp = Some(done.secs_per_spp);
                                 // One write-back in flight at most: the
                                 // next batch renders while this one goes.
@@ -377,6 +376,7 @@ pub async fn work(
                                 writing = Some(tokio::spawn(write_back(
                                     farm.clone(),
                                     done,
+                                    claimed,
                                     stop.clone(),
                                     tally.clone(),
                                 )));
@@ -434,8 +434,6 @@ struct Rendered {
     stats: BatchStats,
     /// Seconds per sample per pixel it took.
     secs_per_spp: f64,
-    /// Seconds its claim took.
-    claim_s: f64,
 }
 
 /// What stops a render: the worker stopping, or its job.
@@ -564,7 +562,6 @@ async fn run_batch(
     Tally::add(&tally.render_us, render_time);
     Some(Rendered {
         secs_per_spp: render_time.as_secs_f64() / c.count.max(1) as f64,
-        claim_s: 0.0,
         claim: c,
         sums,
         stats,
@@ -572,11 +569,12 @@ async fn run_batch(
 }
 
 /// Writes a rendered batch back, retrying with backoff while the database
-/// is away (unless the worker stops meanwhile); what moving it cost, when
-/// it went without a retry.
+/// is away (unless the worker stops meanwhile); what moving it cost (its
+/// claim took `claimed`), when it went without a retry.
 async fn write_back(
     farm: Farm,
     r: Rendered,
+    claimed: Duration,
     mut stop: watch::Receiver<bool>,
     tally: Arc<Tally>,
 ) -> Option<Moved> {
@@ -613,7 +611,7 @@ async fn write_back(
     // An outage's wait is not what moving a batch costs.
     (!retried).then_some(Moved {
         job: c.job,
-        secs: r.claim_s + took.as_secs_f64(),
+        secs: (claimed + took).as_secs_f64(),
     })
 }
 
