@@ -18,6 +18,92 @@ use crate::render::shape::TriRay;
 use crate::render::simd::{Float, Mask, Simd, Uint, V3};
 use glam::Vec3;
 
+/// A flat list of triangles as the lanes' queries walk it: the accel's
+/// packs, and per pack which of its lanes to test and which neighbouring
+/// lanes form pairs.
+pub(super) struct FlatList<'a> {
+    packs: &'a [TriPack],
+    layout: Vec<Layout>,
+}
+
+/// How one pack is walked.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    /// Lanes holding triangles of their own (a pack of fewer repeats its
+    /// last triangle, whose second test would find nothing new).
+    lanes: u8,
+    /// Bit l: lanes l and l + 1 are triangles (a, b, c) and (a, c, d), in
+    /// this order or (`swapped`, bit l) the other.
+    pairs: u8,
+    swapped: u8,
+}
+
+impl Layout {
+    /// Whether lane `l` starts a pair, and if so its lanes: (a, b, c)'s
+    /// and (a, c, d)'s.
+    #[inline(always)]
+    fn pair(self, l: usize) -> Option<(usize, usize)> {
+        if self.pairs & (1 << l) == 0 {
+            return None;
+        }
+        Some(if self.swapped & (1 << l) != 0 {
+            (l + 1, l)
+        } else {
+            (l, l + 1)
+        })
+    }
+}
+
+impl<'a> FlatList<'a> {
+    pub fn new(packs: &'a [TriPack]) -> Self {
+        let same =
+            |p: Vec3, q: Vec3| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits);
+        let layout = packs
+            .iter()
+            .map(|pack| {
+                let lanes = (1..LANES)
+                    .find(|&l| pack.ids[l] == pack.ids[l - 1])
+                    .unwrap_or(LANES);
+                let (mut pairs, mut swapped) = (0u8, 0u8);
+                let mut l = 0;
+                while l + 1 < lanes {
+                    let (t1, t2) = (pack.triangle(l), pack.triangle(l + 1));
+                    let shared = same(t1[0], t2[0]);
+                    if shared && same(t1[2], t2[1]) {
+                        pairs |= 1 << l;
+                    } else if shared && same(t1[1], t2[2]) {
+                        pairs |= 1 << l;
+                        swapped |= 1 << l;
+                    } else {
+                        l += 1;
+                        continue;
+                    }
+                    l += 2;
+                }
+                Layout {
+                    lanes: lanes as u8,
+                    pairs,
+                    swapped,
+                }
+            })
+            .collect();
+        FlatList { packs, layout }
+    }
+
+    /// Triangles tested, pairs among them, and pairs stored the other way
+    /// round: how the list is walked.
+    #[cfg(test)]
+    pub fn walk(&self) -> (u32, u32, u32) {
+        self.layout.iter().fold((0, 0, 0), |(l, p, s), x| {
+            (
+                l + x.lanes as u32,
+                p + x.pairs.count_ones(),
+                s + x.swapped.count_ones(),
+            )
+        })
+    }
+}
+
 /// The lanes' rays in the sheared frame of the watertight test.
 struct Sheared<S: Simd> {
     o: V3<S::F>,
@@ -140,6 +226,109 @@ fn test<S: Simd>(r: &Sheared<S>, tri: [Vec3; 3], t_max: S::F) -> Tested<S> {
     out
 }
 
+/// What a pair's test gave every lane: the test of the triangle each lane
+/// is inside, and each triangle's lanes on an edge.
+struct PairTested<S: Simd> {
+    /// Lanes hit, by the first triangle or (`second`) the second.
+    x: Tested<S>,
+    second: S::M,
+    on_edge: [S::M; 2],
+}
+
+/// `test` of triangles (a, b, c) and (a, c, d) against every lane, with the
+/// values each triangle's own test computes.
+#[inline(always)]
+fn test_pair<S: Simd>(r: &Sheared<S>, tri: [Vec3; 4], t_max: S::F) -> PairTested<S> {
+    let zero = S::F::zero();
+    let (ax, ay, az) = r.rel(tri[0]);
+    let (bx, by, bz) = r.rel(tri[1]);
+    let (cx, cy, cz) = r.rel(tri[2]);
+    let (dx, dy, dz) = r.rel(tri[3]);
+    // (a, b, c): the edge functions of b–c, c–a, a–b.
+    let u1 = cx * by - cy * bx;
+    let v1 = ax * cy - ay * cx;
+    let w1 = bx * ay - by * ax;
+    // (a, c, d): of c–d, d–a, a–c (w2 is −v1, bar the sign of a zero).
+    let u2 = dx * cy - dy * cx;
+    let v2 = ax * dy - ay * dx;
+    let w2 = cx * ay - cy * ax;
+    let (u1z, v1z, w1z, u2z, v2z) = (
+        u1.eq(zero),
+        v1.eq(zero),
+        w1.eq(zero),
+        u2.eq(zero),
+        v2.eq(zero),
+    );
+    let (u1n, v1n, w1n, u2n, v2n) = (
+        u1.lt(zero),
+        v1.lt(zero),
+        w1.lt(zero),
+        u2.lt(zero),
+        v2.lt(zero),
+    );
+    let (u1p, v1p, w1p, u2p, v2p) = (
+        u1.gt(zero),
+        v1.gt(zero),
+        w1.gt(zero),
+        u2.gt(zero),
+        v2.gt(zero),
+    );
+    let on_edge1 = u1z | v1z | w1z;
+    let on_edge2 = u2z | v2z | v1z;
+    let outside1 = (u1n | v1n | w1n) & (u1p | v1p | w1p);
+    let outside2 = (u2n | v2n | v1p) & (u2p | v2p | v1n);
+    let inside1 = !outside1 & !on_edge1;
+    let inside2 = !outside2 & !on_edge2;
+    let mut out = PairTested {
+        x: Tested {
+            hit: S::M::splat(false),
+            on_edge: S::M::splat(false),
+            t_scaled: zero,
+            v: v1,
+            w: w1,
+            det: zero,
+        },
+        second: inside2,
+        on_edge: [on_edge1.and_not(outside1), on_edge2.and_not(outside2)],
+    };
+    if (inside1 | inside2).none() {
+        return out;
+    }
+    // The triangle each lane is inside: (a, b, c) or (a, c, d).
+    let sel = inside2;
+    let e0 = S::F::select(sel, u2, u1);
+    let e1 = S::F::select(sel, v2, v1);
+    let e2 = S::F::select(sel, w2, w1);
+    let z1 = S::F::select(sel, cz, bz);
+    let z2 = S::F::select(sel, dz, cz);
+    let det = e0 + e1 + e2;
+    let t_scaled = e0 * az + e1 * z1 + e2 * z2;
+    let dt_det = delta_t_det::<S>(
+        max_of::<S>(sel, ax, bx, cx, dx),
+        max_of::<S>(sel, ay, by, cy, dy),
+        max_of::<S>(sel, az, bz, cz, dz),
+        e0.abs().max(e1.abs()).max(e2.abs()),
+    );
+    let det_abs = det.abs();
+    let t_det = S::F::from_bits(t_scaled.to_bits() ^ (det.to_bits() ^ det_abs.to_bits()));
+    out.x = Tested {
+        hit: (inside1 | inside2) & t_det.gt(dt_det) & t_det.lt(t_max * det_abs),
+        on_edge: S::M::splat(false),
+        t_scaled,
+        v: e1,
+        w: e2,
+        det,
+    };
+    out
+}
+
+/// max(|a|, |b|, |c|), or where `sel` holds max(|a|, |c|, |d|): a coordinate's
+/// largest magnitude over the triangle a lane is inside.
+#[inline(always)]
+fn max_of<S: Simd>(sel: S::M, a: S::F, b: S::F, c: S::F, d: S::F) -> S::F {
+    a.abs().max(c.abs()).max(S::F::select(sel, d, b).abs())
+}
+
 /// `shape::delta_t_det` for lanes, with the same arithmetic.
 #[inline(always)]
 fn delta_t_det<S: Simd>(max_x: S::F, max_y: S::F, max_z: S::F, max_e: S::F) -> S::F {
@@ -198,36 +387,56 @@ pub(super) struct Hits<S: Simd> {
     pub b2: S::F,
 }
 
+/// Lanes `first` and `second` of a pack, triangles (a, b, c) and
+/// (a, c, d), as (a, b, c, d).
+#[inline(always)]
+fn pair(pack: &TriPack, (first, second): (usize, usize)) -> [Vec3; 4] {
+    let [a, b, c] = triangle(pack, first);
+    let d = triangle(pack, second)[2];
+    [a, b, c, d]
+}
+
 /// The closest hit of each lane in `active` along its ray (o, d, no end),
 /// `Accel::intersect` of a flat list, lanes at once.
 #[inline(always)]
-pub(super) fn closest<S: Simd>(
-    packs: &[TriPack],
-    o: V3<S::F>,
-    d: V3<S::F>,
-    active: S::M,
-) -> Hits<S> {
+pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active: S::M) -> Hits<S> {
     let r = Sheared::<S>::new(o, d);
     let mut best_t = S::F::splat(f32::INFINITY);
     let mut prim = S::U::splat(u32::MAX);
     // The best hit's edge functions: its barycentrics are v / det, w / det
     // (an edge hit's are stored with det = 1, exactly themselves).
     let (mut bv, mut bw, mut bdet) = (S::F::zero(), S::F::zero(), S::F::splat(1.0));
-    for pack in packs {
+    for (pack, layout) in list.packs.iter().zip(&list.layout) {
         let mut edges = [0u32; LANES];
         let mut any_edge = 0u32;
-        for (l, edge) in edges.iter_mut().enumerate() {
-            let x = test::<S>(&r, triangle(pack, l), best_t);
+        let lanes = layout.lanes as usize;
+        let mut l = 0;
+        while l < lanes {
+            let (x, id) = if let Some((i, j)) = layout.pair(l) {
+                let y = test_pair::<S>(&r, pair(pack, (i, j)), best_t);
+                edges[i] = (y.on_edge[0] & active).bits();
+                edges[j] = (y.on_edge[1] & active).bits();
+                let id = S::U::select(y.second, S::U::splat(pack.ids[j]), S::U::splat(pack.ids[i]));
+                l += 2;
+                (y.x, id)
+            } else {
+                let x = test::<S>(&r, triangle(pack, l), best_t);
+                edges[l] = (x.on_edge & active).bits();
+                let id = S::U::splat(pack.ids[l]);
+                l += 1;
+                (x, id)
+            };
             let hit = x.hit & active;
             // Unconditional: a branch on `hit` would be mispredicted for a
             // third of the triangles (measured: 5-8% slower).
             best_t = S::F::select(hit, x.t_scaled / x.det, best_t);
-            prim = S::U::select(hit, S::U::splat(pack.ids[l]), prim);
+            prim = S::U::select(hit, id, prim);
             bv = S::F::select(hit, x.v, bv);
             bw = S::F::select(hit, x.w, bw);
             bdet = S::F::select(hit, x.det, bdet);
-            *edge = (x.on_edge & active).bits();
-            any_edge |= *edge;
+        }
+        for &e in &edges[..lanes] {
+            any_edge |= e;
         }
         // Exactly on an edge in f32: the scalar test decides in f64, after
         // the pack's other hits, as `Accel::intersect` does.
@@ -271,7 +480,7 @@ pub(super) fn closest<S: Simd>(
 /// lanes at once. Lanes outside `active` are reported unoccluded.
 #[inline(always)]
 pub(super) fn occluded<S: Simd>(
-    packs: &[TriPack],
+    list: &FlatList,
     o: V3<S::F>,
     d: V3<S::F>,
     skip: S::U,
@@ -280,19 +489,35 @@ pub(super) fn occluded<S: Simd>(
     let r = Sheared::<S>::new(o, d);
     let one = S::F::splat(1.0);
     let mut blocked = S::M::splat(false);
-    for pack in packs {
+    for (pack, layout) in list.packs.iter().zip(&list.layout) {
         let open = active.and_not(blocked);
         if open.none() {
             break;
         }
         let mut edges = [0u32; LANES];
         let mut any_edge = 0u32;
-        for (l, edge) in edges.iter_mut().enumerate() {
-            let x = test::<S>(&r, triangle(pack, l), one);
-            let other = !skip.eq(S::U::splat(pack.ids[l]));
-            blocked = blocked | (x.hit & open & other);
-            *edge = (x.on_edge & open & other).bits();
-            any_edge |= *edge;
+        let lanes = layout.lanes as usize;
+        let mut l = 0;
+        while l < lanes {
+            if let Some((i, j)) = layout.pair(l) {
+                let y = test_pair::<S>(&r, pair(pack, (i, j)), one);
+                let other1 = !skip.eq(S::U::splat(pack.ids[i]));
+                let other2 = !skip.eq(S::U::splat(pack.ids[j]));
+                let keep = (y.second & other2) | (!y.second & other1);
+                blocked = blocked | (y.x.hit & open & keep);
+                edges[i] = (y.on_edge[0] & open & other1).bits();
+                edges[j] = (y.on_edge[1] & open & other2).bits();
+                l += 2;
+            } else {
+                let other = !skip.eq(S::U::splat(pack.ids[l]));
+                let x = test::<S>(&r, triangle(pack, l), one);
+                blocked = blocked | (x.hit & open & other);
+                edges[l] = (x.on_edge & open & other).bits();
+                l += 1;
+            }
+        }
+        for &e in &edges[..lanes] {
+            any_edge |= e;
         }
         let mut bits = any_edge & !blocked.bits();
         let mut extra = 0u32;

@@ -24,7 +24,7 @@
 mod flat;
 mod shadows;
 
-use super::accel::{PrimRef, TriPack};
+use super::accel::PrimRef;
 use super::film::Accum;
 use super::geometry::gamma;
 use super::integrator::{Counters, Strategy};
@@ -54,7 +54,7 @@ pub(super) struct PacketScene<'a> {
     sampler_seed: u64,
     /// The scene's triangles when they are a flat list (a small scene):
     /// then every lane's ray is tested at once (`flat`).
-    flat: Option<&'a [TriPack]>,
+    flat: Option<flat::FlatList<'a>>,
     /// Each primitive's shape.
     prim_shape: Vec<u32>,
     /// Per shape: albedo (0 without material), whether it has a material
@@ -179,7 +179,7 @@ impl<'a> PacketScene<'a> {
             words,
             prim_word,
             sampler_seed: lane_seed(settings),
-            flat: scene.accel.flat_packs(),
+            flat: scene.accel.flat_packs().map(flat::FlatList::new),
             prim_shape,
             albedo,
             has_material,
@@ -435,9 +435,9 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
 
         // Closest hits: all lanes at once in a flat list, else lane by lane.
         c.rays += active.count_ones() as u64;
-        let (hit, prim, b1, b2) = match ps.flat {
-            Some(packs) => {
-                let h = flat::closest::<S>(packs, p.o, p.d, p.active);
+        let (hit, prim, b1, b2) = match &ps.flat {
+            Some(list) => {
+                let h = flat::closest::<S>(list, p.o, p.d, p.active);
                 (h.hit, h.prim, h.b1, h.b2)
             }
             None => {
@@ -696,14 +696,14 @@ fn trace_shadows<S: Simd>(
 ) {
     debug_assert!(count <= S::W && count <= QUEUE);
     let valid = S::M::from_bits(((1u64 << count) - 1) as u32);
-    let lit = match ps.flat {
-        Some(packs) => {
+    let lit = match &ps.flat {
+        Some(list) => {
             let (o, d) = (&queue.o, &queue.d);
             let o = V3::new(S::F::load(&o[0]), S::F::load(&o[1]), S::F::load(&o[2]));
             let d = V3::new(S::F::load(&d[0]), S::F::load(&d[1]), S::F::load(&d[2]));
             let skip = S::U::load(&queue.skip);
             valid
-                .and_not(flat::occluded::<S>(packs, o, d, skip, valid))
+                .and_not(flat::occluded::<S>(list, o, d, skip, valid))
                 .bits()
         }
         None => {
@@ -774,6 +774,46 @@ mod tests {
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image() {
         let flat = build(bundled("cornell-box").expect("bundled scene"));
+        assert!(flat.accel.flat_packs().is_some());
+        renders_the_scalar_loops_image(&flat);
+    }
+
+    /// A quad's and a cube face's two triangles are walked as pairs (a
+    /// cube's lower faces have theirs the other way round); so are a
+    /// pack's spare lanes skipped.
+    #[test]
+    fn the_cornell_boxs_triangles_are_walked_as_pairs() {
+        let scene = build(bundled("cornell-box").expect("bundled scene"));
+        let list = super::flat::FlatList::new(scene.accel.flat_packs().unwrap());
+        assert_eq!(list.walk(), (36, 18, 6));
+        // One triangle ahead of them shifts the pairs by a lane, and puts
+        // four across packs (triangles 7 and 8, 15 and 16, ...: quads 3, 7,
+        // 11 and 15, none of them a lower face).
+        let shifted = build(&with_a_triangle_first(bundled("cornell-box").unwrap()));
+        let list = super::flat::FlatList::new(shifted.accel.flat_packs().unwrap());
+        assert_eq!(list.walk(), (37, 14, 6));
+    }
+
+    /// The Cornell box with a small triangle added in front of its shapes.
+    fn with_a_triangle_first(json: &str) -> String {
+        let mut scene: serde_json::Value = serde_json::from_str(json).unwrap();
+        let shapes = scene["shapes"].as_array_mut().unwrap();
+        let material = shapes[0]["material"].clone();
+        shapes.insert(
+            0,
+            serde_json::json!({
+                "type": "mesh", "material": material,
+                "positions": [[-0.5, 0.2, 0.3], [0.1, 0.3, -0.2], [0.2, 0.6, 0.4]],
+                "indices": [[0, 1, 2]],
+            }),
+        );
+        scene.to_string()
+    }
+
+    /// With pairs split across lanes and packs, and single triangles.
+    #[test]
+    fn the_packet_loop_renders_the_scalar_loops_image_of_unpaired_triangles() {
+        let flat = build(&with_a_triangle_first(bundled("cornell-box").unwrap()));
         assert!(flat.accel.flat_packs().is_some());
         renders_the_scalar_loops_image(&flat);
     }
