@@ -24,6 +24,8 @@ use glam::Vec3;
 pub(super) struct FlatList<'a> {
     packs: &'a [TriPack],
     layout: Vec<Layout>,
+    /// Each lane's vertices, (x, y, z, 0) each: pack · 8 + lane.
+    verts: Vec<[[f32; 4]; 3]>,
 }
 
 /// How one pack is walked.
@@ -87,7 +89,15 @@ impl<'a> FlatList<'a> {
                 }
             })
             .collect();
-        FlatList { packs, layout }
+        let verts = packs
+            .iter()
+            .flat_map(|pack| (0..LANES).map(|l| pack.triangle(l).map(|p| p.extend(0.0).to_array())))
+            .collect();
+        FlatList {
+            packs,
+            layout,
+            verts,
+        }
     }
 
     /// Triangles tested, pairs among them, and pairs stored the other way
@@ -106,11 +116,10 @@ impl<'a> FlatList<'a> {
 
 /// The lanes' rays in the sheared frame of the watertight test.
 struct Sheared<S: Simd> {
-    o: V3<S::F>,
-    /// Per role (x, y, z of the sheared frame): whether it is world axis 0,
-    /// or axis 1 (else axis 2).
-    is0: [S::M; 3],
-    is1: [S::M; 3],
+    /// Per role (x, y, z of the sheared frame): each lane's world axis (0,
+    /// 1 or 2), and the lane's origin on it.
+    k: [S::U; 3],
+    o: [S::F; 3],
     /// Shear (x, y) and scale (z).
     s: V3<S::F>,
 }
@@ -119,6 +128,16 @@ struct Sheared<S: Simd> {
 #[inline(always)]
 fn pick<S: Simd>(v: V3<S::F>, is0: S::M, is1: S::M) -> S::F {
     S::F::select(is0, v.x, S::F::select(is1, v.y, v.z))
+}
+
+/// The axis a mask pair names (0, 1 or 2), per lane.
+#[inline(always)]
+fn axis<S: Simd>(is0: S::M, is1: S::M) -> S::U {
+    S::U::select(
+        is0,
+        S::U::splat(0),
+        S::U::select(is1, S::U::splat(1), S::U::splat(2)),
+    )
 }
 
 impl<S: Simd> Sheared<S> {
@@ -149,22 +168,27 @@ impl<S: Simd> Sheared<S> {
         let dx = pick::<S>(d, is0[0], is1[0]);
         let dy = pick::<S>(d, is0[1], is1[1]);
         Sheared {
-            o,
-            is0,
-            is1,
+            k: [
+                axis::<S>(is0[0], is1[0]),
+                axis::<S>(is0[1], is1[1]),
+                axis::<S>(is0[2], is1[2]),
+            ],
+            o: [
+                pick::<S>(o, is0[0], is1[0]),
+                pick::<S>(o, is0[1], is1[1]),
+                pick::<S>(o, is0[2], is1[2]),
+            ],
             s: V3::new(dx / dz, dy / dz, S::F::splat(1.0) / dz),
         }
     }
 
-    /// A vertex relative to each lane's origin, sheared: (x, y, z).
+    /// A vertex (x, y, z, unused) relative to each lane's origin, sheared:
+    /// (x, y, z).
     #[inline(always)]
-    fn rel(&self, p: Vec3) -> (S::F, S::F, S::F) {
-        let a = V3::splat(p) - self.o;
-        let (ax, ay, az) = (
-            pick::<S>(a, self.is0[0], self.is1[0]),
-            pick::<S>(a, self.is0[1], self.is1[1]),
-            pick::<S>(a, self.is0[2], self.is1[2]),
-        );
+    fn rel(&self, p: &[f32; 4]) -> (S::F, S::F, S::F) {
+        let ax = S::F::pick4(p, self.k[0]) - self.o[0];
+        let ay = S::F::pick4(p, self.k[1]) - self.o[1];
+        let az = S::F::pick4(p, self.k[2]) - self.o[2];
         (ax - self.s.x * az, ay - self.s.y * az, self.s.z * az)
     }
 }
@@ -186,11 +210,11 @@ struct Tested<S: Simd> {
 
 /// `TriPack::test` of one triangle against every lane.
 #[inline(always)]
-fn test<S: Simd>(r: &Sheared<S>, tri: [Vec3; 3], t_max: S::F) -> Tested<S> {
+fn test<S: Simd>(r: &Sheared<S>, tri: &[[f32; 4]; 3], t_max: S::F) -> Tested<S> {
     let zero = S::F::zero();
-    let (ax, ay, az) = r.rel(tri[0]);
-    let (bx, by, bz) = r.rel(tri[1]);
-    let (cx, cy, cz) = r.rel(tri[2]);
+    let (ax, ay, az) = r.rel(&tri[0]);
+    let (bx, by, bz) = r.rel(&tri[1]);
+    let (cx, cy, cz) = r.rel(&tri[2]);
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
@@ -235,15 +259,20 @@ struct PairTested<S: Simd> {
     on_edge: [S::M; 2],
 }
 
-/// `test` of triangles (a, b, c) and (a, c, d) against every lane, with the
-/// values each triangle's own test computes.
+/// `test` of triangles `first` (a, b, c) and `second` (a, c, d) against
+/// every lane, with the values each triangle's own test computes.
 #[inline(always)]
-fn test_pair<S: Simd>(r: &Sheared<S>, tri: [Vec3; 4], t_max: S::F) -> PairTested<S> {
+fn test_pair<S: Simd>(
+    r: &Sheared<S>,
+    first: &[[f32; 4]; 3],
+    second: &[[f32; 4]; 3],
+    t_max: S::F,
+) -> PairTested<S> {
     let zero = S::F::zero();
-    let (ax, ay, az) = r.rel(tri[0]);
-    let (bx, by, bz) = r.rel(tri[1]);
-    let (cx, cy, cz) = r.rel(tri[2]);
-    let (dx, dy, dz) = r.rel(tri[3]);
+    let (ax, ay, az) = r.rel(&first[0]);
+    let (bx, by, bz) = r.rel(&first[1]);
+    let (cx, cy, cz) = r.rel(&first[2]);
+    let (dx, dy, dz) = r.rel(&second[2]);
     // (a, b, c): the edge functions of b–c, c–a, a–b.
     let u1 = cx * by - cy * bx;
     let v1 = ax * cy - ay * cx;
@@ -387,15 +416,6 @@ pub(super) struct Hits<S: Simd> {
     pub b2: S::F,
 }
 
-/// Lanes `first` and `second` of a pack, triangles (a, b, c) and
-/// (a, c, d), as (a, b, c, d).
-#[inline(always)]
-fn pair(pack: &TriPack, (first, second): (usize, usize)) -> [Vec3; 4] {
-    let [a, b, c] = triangle(pack, first);
-    let d = triangle(pack, second)[2];
-    [a, b, c, d]
-}
-
 /// The closest hit of each lane in `active` along its ray (o, d, no end),
 /// `Accel::intersect` of a flat list, lanes at once.
 #[inline(always)]
@@ -406,21 +426,26 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
     // The best hit's edge functions: its barycentrics are v / det, w / det
     // (an edge hit's are stored with det = 1, exactly themselves).
     let (mut bv, mut bw, mut bdet) = (S::F::zero(), S::F::zero(), S::F::splat(1.0));
-    for (pack, layout) in list.packs.iter().zip(&list.layout) {
+    for ((pack, layout), verts) in list
+        .packs
+        .iter()
+        .zip(&list.layout)
+        .zip(list.verts.chunks_exact(LANES))
+    {
         let mut edges = [0u32; LANES];
         let mut any_edge = 0u32;
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
             let (x, id) = if let Some((i, j)) = layout.pair(l) {
-                let y = test_pair::<S>(&r, pair(pack, (i, j)), best_t);
+                let y = test_pair::<S>(&r, &verts[i], &verts[j], best_t);
                 edges[i] = (y.on_edge[0] & active).bits();
                 edges[j] = (y.on_edge[1] & active).bits();
                 let id = S::U::select(y.second, S::U::splat(pack.ids[j]), S::U::splat(pack.ids[i]));
                 l += 2;
                 (y.x, id)
             } else {
-                let x = test::<S>(&r, triangle(pack, l), best_t);
+                let x = test::<S>(&r, &verts[l], best_t);
                 edges[l] = (x.on_edge & active).bits();
                 let id = S::U::splat(pack.ids[l]);
                 l += 1;
@@ -489,7 +514,12 @@ pub(super) fn occluded<S: Simd>(
     let r = Sheared::<S>::new(o, d);
     let one = S::F::splat(1.0);
     let mut blocked = S::M::splat(false);
-    for (pack, layout) in list.packs.iter().zip(&list.layout) {
+    for ((pack, layout), verts) in list
+        .packs
+        .iter()
+        .zip(&list.layout)
+        .zip(list.verts.chunks_exact(LANES))
+    {
         let open = active.and_not(blocked);
         if open.none() {
             break;
@@ -500,7 +530,7 @@ pub(super) fn occluded<S: Simd>(
         let mut l = 0;
         while l < lanes {
             if let Some((i, j)) = layout.pair(l) {
-                let y = test_pair::<S>(&r, pair(pack, (i, j)), one);
+                let y = test_pair::<S>(&r, &verts[i], &verts[j], one);
                 let other1 = !skip.eq(S::U::splat(pack.ids[i]));
                 let other2 = !skip.eq(S::U::splat(pack.ids[j]));
                 let keep = (y.second & other2) | (!y.second & other1);
@@ -510,7 +540,7 @@ pub(super) fn occluded<S: Simd>(
                 l += 2;
             } else {
                 let other = !skip.eq(S::U::splat(pack.ids[l]));
-                let x = test::<S>(&r, triangle(pack, l), one);
+                let x = test::<S>(&r, &verts[l], one);
                 blocked = blocked | (x.hit & open & other);
                 edges[l] = (x.on_edge & open & other).bits();
                 l += 1;

@@ -183,6 +183,13 @@ impl Float for F8 {
     fn to_u32(self) -> U8 {
         unsafe { U8(_mm256_cvttps_epi32(self.0)) }
     }
+    #[inline(always)]
+    fn pick4(table: &[f32; 4], idx: U8) -> Self {
+        unsafe {
+            let t = _mm_loadu_ps(table.as_ptr());
+            F8(_mm256_permutevar_ps(_mm256_set_m128(t, t), idx.0))
+        }
+    }
 }
 
 macro_rules! u8_op {

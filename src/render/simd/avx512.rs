@@ -176,6 +176,13 @@ impl Float for F16 {
     fn to_u32(self) -> U16 {
         unsafe { U16(_mm512_cvttps_epi32(self.0)) }
     }
+    #[inline(always)]
+    fn pick4(table: &[f32; 4], idx: U16) -> Self {
+        unsafe {
+            let t = _mm512_broadcast_f32x4(_mm_loadu_ps(table.as_ptr()));
+            F16(_mm512_permutevar_ps(t, idx.0))
+        }
+    }
 }
 
 macro_rules! u16_op {

@@ -80,6 +80,10 @@ pub trait Float:
     fn from_bits(u: Self::U) -> Self;
     /// Truncated toward zero to an integer (for 0 ≤ self < 2³¹).
     fn to_u32(self) -> Self::U;
+    /// `table[idx[i]]` per lane, for indices 0 to 3: one in-lane permute
+    /// of the table broadcast, where a pick from three values by masks
+    /// would take two blends and hold two masks.
+    fn pick4(table: &[f32; 4], idx: Self::U) -> Self;
     /// Finite and not NaN.
     #[inline(always)]
     fn is_finite(self) -> Self::M {

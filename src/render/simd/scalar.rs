@@ -162,6 +162,10 @@ impl Float for F1 {
     fn to_u32(self) -> U1 {
         U1(self.0 as i32 as u32)
     }
+    #[inline(always)]
+    fn pick4(table: &[f32; 4], idx: U1) -> Self {
+        F1(table[idx.0 as usize & 3])
+    }
 }
 
 macro_rules! u1_op {

@@ -55,6 +55,10 @@ fn agrees<S: Simd>() {
         );
         assert_eq!(S::F::splat(3.99).to_u32().lane(i), 3);
         assert_eq!(S::U::splat(1234).to_f32().lane(i), 1234.0);
+        let table = [0.5, -1.25, 7.0, 3.0];
+        let k = (i * 7 + i / 4) % 4;
+        let ks: Vec<u32> = (0..w).map(|j| ((j * 7 + j / 4) % 4) as u32).collect();
+        assert_eq!(S::F::pick4(&table, S::U::load(&ks)).lane(i), table[k]);
     }
 }
 
