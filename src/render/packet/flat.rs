@@ -5,12 +5,22 @@
 //!
 //! The test is the accel's watertight test (`TriRay`, `TriPack::test`)
 //! with the same arithmetic lane by lane: each lane's ray is sheared along
-//! its own dominant axis, chosen per lane by masks. Triangles are visited
-//! in the accel's order, pack by pack, with the same rule for the closest
-//! hit (strictly closer than the best so far), and a lane whose edge
-//! function is exactly zero is decided by the scalar test in f64 after the
-//! pack, as the scalar query does. So a lane finds exactly the hit the
-//! scalar query finds.
+//! its own dominant axis, a vertex's coordinates picked per lane by an
+//! in-lane permute. Triangles are visited in the accel's order, pack by
+//! pack, with the same rule for the closest hit (strictly closer than the
+//! best so far), and a lane whose edge function is exactly zero is decided
+//! by the scalar test in f64 after the pack, as the scalar query does. So a
+//! lane finds exactly the hit the scalar query finds.
+//!
+//! Two triangles (a, b, c), (a, c, d) side by side in a pack (a quad, a
+//! cube's face, a fan) are tested as one pair: four vertices go into the
+//! sheared frame instead of six, the shared edge's function is computed
+//! once for both, and the rest of the test (t, its error bound, the closest
+//! hit's update) runs once, for the one triangle a lane is inside. Each
+//! triangle's edge functions are the values its own test computes, so the
+//! pair finds what the two tests find. A lane can be inside both only where
+//! the pair is folded (its projections overlap) or seen edge-on; then the
+//! two triangles are tested one after the other instead.
 
 use crate::render::accel::{TriPack, LANES};
 use crate::render::geometry::{gamma, Ray};
@@ -257,6 +267,9 @@ struct PairTested<S: Simd> {
     x: Tested<S>,
     second: S::M,
     on_edge: [S::M; 2],
+    /// Lanes inside both triangles, for which `x` is not the test: if there
+    /// are any, the caller tests the two one at a time.
+    both: S::M,
 }
 
 /// `test` of triangles `first` (a, b, c) and `second` (a, c, d) against
@@ -319,6 +332,7 @@ fn test_pair<S: Simd>(
         },
         second: inside2,
         on_edge: [on_edge1.and_not(outside1), on_edge2.and_not(outside2)],
+        both: inside1 & inside2,
     };
     if (inside1 | inside2).none() {
         return out;
@@ -437,8 +451,16 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
-            let (x, id) = if let Some((i, j)) = layout.pair(l) {
+            // A pair, unless a lane is inside both its triangles: then they
+            // are tested one at a time, in lane order.
+            let mut paired = None;
+            if let Some((i, j)) = layout.pair(l) {
                 let y = test_pair::<S>(&r, &verts[i], &verts[j], best_t);
+                if y.both.none() {
+                    paired = Some((i, j, y));
+                }
+            }
+            let (x, id) = if let Some((i, j, y)) = paired {
                 edges[i] = (y.on_edge[0] & active).bits();
                 edges[j] = (y.on_edge[1] & active).bits();
                 let id = S::U::select(y.second, S::U::splat(pack.ids[j]), S::U::splat(pack.ids[i]));
@@ -529,8 +551,14 @@ pub(super) fn occluded<S: Simd>(
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
+            let mut paired = None;
             if let Some((i, j)) = layout.pair(l) {
                 let y = test_pair::<S>(&r, &verts[i], &verts[j], one);
+                if y.both.none() {
+                    paired = Some((i, j, y));
+                }
+            }
+            if let Some((i, j, y)) = paired {
                 let other1 = !skip.eq(S::U::splat(pack.ids[i]));
                 let other2 = !skip.eq(S::U::splat(pack.ids[j]));
                 let keep = (y.second & other2) | (!y.second & other1);

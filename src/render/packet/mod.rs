@@ -810,6 +810,30 @@ mod tests {
         scene.to_string()
     }
 
+    /// The Cornell box with a folded pair in front of the tall box: two
+    /// triangles (a, b, c), (a, c, d) meeting at a sharp crease, which the
+    /// camera's rays pass through both of (their projections overlap).
+    fn with_a_folded_pair() -> String {
+        let mut scene: serde_json::Value =
+            serde_json::from_str(bundled("cornell-box").unwrap()).unwrap();
+        let shapes = scene["shapes"].as_array_mut().unwrap();
+        let material = shapes[0]["material"].clone();
+        shapes.push(serde_json::json!({
+            "type": "mesh", "material": material,
+            "positions": [[-0.4, -0.6, 0.5], [0.0, 0.3, 0.8], [0.4, -0.6, 0.5], [0.0, 0.3, 0.2]],
+            "indices": [[0, 1, 2], [0, 2, 3]],
+        }));
+        scene.to_string()
+    }
+
+    #[test]
+    fn the_packet_loop_renders_the_scalar_loops_image_of_a_folded_pair() {
+        let scene = build(&with_a_folded_pair());
+        let list = super::flat::FlatList::new(scene.accel.flat_packs().unwrap());
+        assert_eq!(list.walk().1, 19, "the folded triangles are a pair");
+        renders_the_scalar_loops_image(&scene);
+    }
+
     /// With pairs split across lanes and packs, and single triangles.
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_of_unpaired_triangles() {
