@@ -365,6 +365,22 @@ fn test_pair<S: Simd>(
     out
 }
 
+/// The pair starting at lane `l` of a pack, if one does, tested: its lanes
+/// and what the test found, unless a lane is inside both triangles (then
+/// they are tested one at a time, in lane order, as single triangles).
+#[inline(always)]
+fn pair_at<S: Simd>(
+    r: &Sheared<S>,
+    layout: Layout,
+    verts: &[[[f32; 4]; 3]],
+    l: usize,
+    t_max: S::F,
+) -> Option<(usize, usize, PairTested<S>)> {
+    let (i, j) = layout.pair(l)?;
+    let y = test_pair::<S>(r, &verts[i], &verts[j], t_max);
+    y.both.none().then_some((i, j, y))
+}
+
 /// max(|a|, |b|, |c|), or where `sel` holds max(|a|, |c|, |d|): a coordinate's
 /// largest magnitude over the triangle a lane is inside.
 #[inline(always)]
@@ -451,16 +467,7 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
-            // A pair, unless a lane is inside both its triangles: then they
-            // are tested one at a time, in lane order.
-            let mut paired = None;
-            if let Some((i, j)) = layout.pair(l) {
-                let y = test_pair::<S>(&r, &verts[i], &verts[j], best_t);
-                if y.both.none() {
-                    paired = Some((i, j, y));
-                }
-            }
-            let (x, id) = if let Some((i, j, y)) = paired {
+            let (x, id) = if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, best_t) {
                 edges[i] = (y.on_edge[0] & active).bits();
                 edges[j] = (y.on_edge[1] & active).bits();
                 let id = S::U::select(y.second, S::U::splat(pack.ids[j]), S::U::splat(pack.ids[i]));
@@ -551,14 +558,7 @@ pub(super) fn occluded<S: Simd>(
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
-            let mut paired = None;
-            if let Some((i, j)) = layout.pair(l) {
-                let y = test_pair::<S>(&r, &verts[i], &verts[j], one);
-                if y.both.none() {
-                    paired = Some((i, j, y));
-                }
-            }
-            if let Some((i, j, y)) = paired {
+            if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, one) {
                 let other1 = !skip.eq(S::U::splat(pack.ids[i]));
                 let other2 = !skip.eq(S::U::splat(pack.ids[j]));
                 let keep = (y.second & other2) | (!y.second & other1);
