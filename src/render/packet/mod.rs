@@ -44,7 +44,8 @@ const COSINE: u8 = Strategy::Cosine.id();
 const LIGHT: u8 = Strategy::Light.id();
 const MIS: u8 = Strategy::Mis.id();
 
-/// The scene as the packet loop reads it: flat arrays it gathers from.
+/// The scene as the packet loop reads it: flat arrays it reads lane by lane
+/// (by [`Table`] where it can).
 pub(super) struct PacketScene<'a> {
     /// The BVH's triangle packs as words, and the word of each primitive's
     /// first coordinate (see `Accel::vertex_words`).
@@ -56,28 +57,82 @@ pub(super) struct PacketScene<'a> {
     /// then every lane's ray is tested at once (`flat`).
     flat: Option<flat::FlatList<'a>>,
     /// Each primitive's shape.
-    prim_shape: Vec<u32>,
+    prim_shape: Table,
     /// Per shape: albedo (0 without material), whether it has a material
     /// (1) or ends the path (0), whether it is a light (1), its emitted
     /// radiance, and its light's probability and area (for the light's pdf
     /// of a direction that found it).
-    albedo: [Vec<f32>; 3],
-    has_material: Vec<u32>,
-    is_light: Vec<u32>,
-    le: [Vec<f32>; 3],
-    light_pmf: Vec<f32>,
-    light_area: Vec<f32>,
+    albedo: [Table; 3],
+    has_material: Table,
+    is_light: Table,
+    le: [Table; 3],
+    light_pmf: Table,
+    light_area: Table,
     /// Light pieces (emitting triangles): the alias table over them, and
     /// each one's vertices, unit normal, radiance, pdf factor pmf / area
     /// of its light, and primitive.
-    alias_prob: &'a [f32],
-    alias: &'a [u32],
-    piece_v: [[Vec<f32>; 3]; 3],
-    piece_n: [Vec<f32>; 3],
-    piece_le: [Vec<f32>; 3],
-    piece_area: Vec<f32>,
-    piece_pmf: Vec<f32>,
-    piece_prim: Vec<u32>,
+    alias_prob: Table,
+    alias: Table,
+    piece_v: [[Table; 3]; 3],
+    piece_n: [Table; 3],
+    piece_le: [Table; 3],
+    piece_area: Table,
+    piece_pmf: Table,
+    piece_prim: Table,
+}
+
+/// A table the loop reads lane by lane (`table[idx]` per lane). A small
+/// scene's (up to a vector's lanes: the Cornell box has 8 shapes and 2
+/// light pieces) is read by one permute of the vector that holds it;
+/// a larger one by a gather, which loads lane by lane.
+struct Table {
+    words: Vec<u32>,
+    /// The first sixteen words, zero past the end: the vector a permute
+    /// reads.
+    head: [u32; 16],
+}
+
+impl Table {
+    fn new(words: Vec<u32>) -> Self {
+        let mut head = [0; 16];
+        let n = words.len().min(16);
+        head[..n].copy_from_slice(&words[..n]);
+        Table { words, head }
+    }
+
+    fn from_f32(values: &[f32]) -> Self {
+        Table::new(values.iter().map(|v| v.to_bits()).collect())
+    }
+
+    fn len(&self) -> usize {
+        self.words.len()
+    }
+
+    fn is_empty(&self) -> bool {
+        self.words.is_empty()
+    }
+
+    /// `self[idx]` per lane.
+    ///
+    /// # Safety
+    /// Every lane of `idx` must index within the table.
+    #[inline(always)]
+    unsafe fn get<S: Simd>(&self, idx: S::U) -> S::U {
+        if self.words.len() <= S::W {
+            idx.permute(S::U::load(&self.head[..S::W]))
+        } else {
+            idx.gather(&self.words)
+        }
+    }
+
+    /// `self[idx]` per lane, of a table of f32.
+    ///
+    /// # Safety
+    /// Every lane of `idx` must index within the table.
+    #[inline(always)]
+    unsafe fn get_f32<S: Simd>(&self, idx: S::U) -> S::F {
+        S::F::from_bits(self.get::<S>(idx))
+    }
 }
 
 impl<'a> PacketScene<'a> {
@@ -166,7 +221,7 @@ impl<'a> PacketScene<'a> {
             light_area.push(area);
         }
         let (words, prim_word) = scene.accel.vertex_words();
-        let prim_shape = scene
+        let prim_shape: Vec<u32> = scene
             .accel
             .prims()
             .map(|p| match p {
@@ -175,26 +230,28 @@ impl<'a> PacketScene<'a> {
             })
             .collect();
         let (alias_prob, alias) = alias.tables();
+        let f = |v: Vec<f32>| Table::from_f32(&v);
+        let f3 = |v: [Vec<f32>; 3]| v.map(f);
         Some(PacketScene {
             words,
             prim_word,
             sampler_seed: lane_seed(settings),
             flat: scene.accel.flat_packs().map(flat::FlatList::new),
-            prim_shape,
-            albedo,
-            has_material,
-            is_light,
-            le,
-            light_pmf,
-            light_area,
-            alias_prob,
-            alias,
-            piece_v,
-            piece_n,
-            piece_le,
-            piece_area,
-            piece_pmf,
-            piece_prim,
+            prim_shape: Table::new(prim_shape),
+            albedo: f3(albedo),
+            has_material: Table::new(has_material),
+            is_light: Table::new(is_light),
+            le: f3(le),
+            light_pmf: f(light_pmf),
+            light_area: f(light_area),
+            alias_prob: Table::from_f32(alias_prob),
+            alias: Table::new(alias.to_vec()),
+            piece_v: piece_v.map(f3),
+            piece_n: f3(piece_n),
+            piece_le: f3(piece_le),
+            piece_area: f(piece_area),
+            piece_pmf: f(piece_pmf),
+            piece_prim: Table::new(piece_prim),
         })
     }
 }
@@ -209,16 +266,16 @@ fn lane_seed(settings: &Settings) -> u64 {
     }
 }
 
-/// `table[idx]` per lane for three tables.
+/// `table[idx]` per lane for three tables of f32.
 ///
 /// # Safety
 /// Every lane of `idx` must index within all three tables.
 #[inline(always)]
-unsafe fn gather3<S: Simd>(tables: &[Vec<f32>; 3], idx: S::U) -> V3<S::F> {
+unsafe fn get3<S: Simd>(tables: &[Table; 3], idx: S::U) -> V3<S::F> {
     V3::new(
-        idx.gather_f32(&tables[0]),
-        idx.gather_f32(&tables[1]),
-        idx.gather_f32(&tables[2]),
+        tables[0].get_f32::<S>(idx),
+        tables[1].get_f32::<S>(idx),
+        tables[2].get_f32::<S>(idx),
     )
 }
 
@@ -504,19 +561,19 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
         let cos_o = wo.dot(ng);
         let front = cos_o.gt(S::F::zero());
         // SAFETY: every primitive has a shape.
-        let shape = unsafe { prim.gather(&ps.prim_shape) };
+        let shape = unsafe { ps.prim_shape.get::<S>(prim) };
 
         // Emission found by the path, weighted against light sampling.
-        let emits = hit & front & unsafe { shape.gather(&ps.is_light) }.eq(usplat(1));
+        let emits = hit & front & unsafe { ps.is_light.get::<S>(shape) }.eq(usplat(1));
         if emits.any() {
-            let le = unsafe { gather3::<S>(&ps.le, shape) };
+            let le = unsafe { get3::<S>(&ps.le, shape) };
             let w = match ST {
                 LIGHT => S::F::zero(),
                 MIS => {
                     let dist2 = (pos - p.prev_p).length_squared();
                     let cos_l = p.d.dot(ng).abs();
-                    let pmf = unsafe { shape.gather_f32(&ps.light_pmf) };
-                    let area = unsafe { shape.gather_f32(&ps.light_area) };
+                    let pmf = unsafe { ps.light_pmf.get_f32::<S>(shape) };
+                    let area = unsafe { ps.light_area.get_f32::<S>(shape) };
                     let pdf_light = S::F::select(
                         cos_l.eq(S::F::zero()),
                         S::F::zero(),
@@ -533,9 +590,9 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
 
         // Which paths go on: a front face with a material, below the depth.
         let below = p.depth.lt(usplat(max_depth));
-        let has_mat = unsafe { shape.gather(&ps.has_material) }.eq(usplat(1));
+        let has_mat = unsafe { ps.has_material.get::<S>(shape) }.eq(usplat(1));
         let go = hit & front & below & has_mat;
-        let albedo = unsafe { gather3::<S>(&ps.albedo, shape) };
+        let albedo = unsafe { get3::<S>(&ps.albedo, shape) };
         let (fs, ft) = frame::<S>(ng);
         let depth8 = p.depth * usplat(8);
         let [ua0, ua1, ua2, ua3] = sampler.dims4(usplat(4) + depth8);
@@ -550,14 +607,14 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
             let last = usplat(pieces - 1);
             let bucket = S::U::select(trunc.lt(last), trunc, last);
             let frac = x - bucket.to_f32();
-            let keep = frac.lt(unsafe { bucket.gather_f32(ps.alias_prob) });
-            let other = unsafe { bucket.gather(ps.alias) };
+            let keep = frac.lt(unsafe { ps.alias_prob.get_f32::<S>(bucket) });
+            let other = unsafe { ps.alias.get::<S>(bucket) };
             let piece = S::U::select(keep, bucket, other);
             let (v0, v1, v2) = unsafe {
                 (
-                    gather3::<S>(&ps.piece_v[0], piece),
-                    gather3::<S>(&ps.piece_v[1], piece),
-                    gather3::<S>(&ps.piece_v[2], piece),
+                    get3::<S>(&ps.piece_v[0], piece),
+                    get3::<S>(&ps.piece_v[1], piece),
+                    get3::<S>(&ps.piece_v[2], piece),
                 )
             };
             let (c1, c2) = warp::uniform_triangle(ua0, ua1);
@@ -565,14 +622,14 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
             let y = v0.scale(c0) + v1.scale(c1) + v2.scale(c2);
             let y_err = (v0.scale(c0).abs() + v1.scale(c1).abs() + v2.scale(c2).abs())
                 .scale(splat(gamma(7)));
-            let ny = unsafe { gather3::<S>(&ps.piece_n, piece) };
+            let ny = unsafe { get3::<S>(&ps.piece_n, piece) };
             let dv = y - pos;
             let dist2 = dv.length_squared();
             let dist = dist2.sqrt();
             let wi = V3::new(dv.x / dist, dv.y / dist, dv.z / dist);
             let cos_l = -wi.dot(ny);
-            let area = unsafe { piece.gather_f32(&ps.piece_area) };
-            let pmf = unsafe { piece.gather_f32(&ps.piece_pmf) };
+            let area = unsafe { ps.piece_area.get_f32::<S>(piece) };
+            let pmf = unsafe { ps.piece_pmf.get_f32::<S>(piece) };
             let pdf = dist2 / (cos_l * area) * pmf;
             let cos_i = wi.dot(ng);
             let f = albedo.scale(inv_pi * cos_i);
@@ -588,14 +645,14 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 let target = spawn_origin::<S>(y, y_err, ny, -wi);
                 let o = spawn_origin::<S>(pos, p_err, ng, wi);
                 let sd = target - o;
-                let prim_l = unsafe { piece.gather(&ps.piece_prim) };
+                let prim_l = unsafe { ps.piece_prim.get::<S>(piece) };
                 c.shadow_rays += valid.bits().count_ones() as u64;
                 let w = if ST == MIS {
                     power_heuristic::<S>(pdf, cos_i.max(S::F::zero()) * inv_pi)
                 } else {
                     splat(1.0)
                 };
-                let le = unsafe { gather3::<S>(&ps.piece_le, piece) };
+                let le = unsafe { get3::<S>(&ps.piece_le, piece) };
                 let add = p.beta.mul_elem(f).mul_elem(le).scale(w / pdf);
                 // The shadow rays wait in the queue, traced a vector at a
                 // time (`shadows`).

@@ -297,6 +297,10 @@ impl Uint for U8 {
         F8(_mm256_i32gather_ps::<4>(table.as_ptr(), self.0))
     }
     #[inline(always)]
+    fn permute(self, table: Self) -> Self {
+        unsafe { U8(_mm256_permutevar8x32_epi32(table.0, self.0)) }
+    }
+    #[inline(always)]
     fn iota() -> Self {
         unsafe { U8(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)) }
     }

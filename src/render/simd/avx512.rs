@@ -276,6 +276,10 @@ impl Uint for U16 {
         F16(_mm512_i32gather_ps::<4>(self.0, table.as_ptr()))
     }
     #[inline(always)]
+    fn permute(self, table: Self) -> Self {
+        unsafe { U16(_mm512_permutexvar_epi32(self.0, table.0)) }
+    }
+    #[inline(always)]
     fn iota() -> Self {
         unsafe {
             U16(_mm512_setr_epi32(

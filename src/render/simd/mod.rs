@@ -137,6 +137,10 @@ pub trait Uint:
     /// # Safety
     /// Every lane must index within `table`.
     unsafe fn gather_f32(self, table: &[f32]) -> Self::F;
+    /// Lane `self[i]` of `table` per lane, for indices below the lane
+    /// count: one permute across the vector, where a gather from memory
+    /// would load lane by lane.
+    fn permute(self, table: Self) -> Self;
     /// 0, 1, 2, …
     fn iota() -> Self;
     /// Each lane's 32 bits in reverse order.

@@ -256,6 +256,11 @@ impl Uint for U1 {
         F1(*table.get_unchecked(self.0 as usize))
     }
     #[inline(always)]
+    fn permute(self, table: Self) -> Self {
+        debug_assert_eq!(self.0, 0, "one lane: index 0 only");
+        table
+    }
+    #[inline(always)]
     fn iota() -> Self {
         U1(0)
     }

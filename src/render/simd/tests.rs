@@ -59,6 +59,9 @@ fn agrees<S: Simd>() {
         let k = (i * 7 + i / 4) % 4;
         let ks: Vec<u32> = (0..w).map(|j| ((j * 7 + j / 4) % 4) as u32).collect();
         assert_eq!(S::F::pick4(&table, S::U::load(&ks)).lane(i), table[k]);
+        // Reversed indices pick the table's lanes backwards.
+        let back = S::U::splat(w as u32 - 1) - S::U::iota();
+        assert_eq!(back.permute(fu).lane(i), u[w - 1 - i]);
     }
 }
 
