@@ -899,6 +899,38 @@ mod tests {
         renders_the_scalar_loops_image(&flat);
     }
 
+    /// At every scale and far from the origin, the flat list's queries
+    /// (which skip the boxes no lane's ray reaches, by a margin relative to
+    /// the magnitudes) find what the scalar queries find.
+    #[test]
+    fn the_packet_loop_renders_the_scalar_loops_image_at_every_scale() {
+        for (s, t) in [
+            (1e-4, 0.0),
+            (1e5, 0.0),
+            (1.0, 1e4),
+            (1e-4, 1e-2),
+            (1e3, 1e6),
+        ] {
+            let at = |x: f64, y: f64, z: f64| serde_json::json!([x * s + t, y * s + t, z * s]);
+            // A cube on a floor under a light, seen from above at a slant.
+            let scene = serde_json::json!({
+                "camera": {"type": "perspective", "from": at(0.0, -4.0, 1.5), "to": at(0.0, 0.0, 0.3), "up": [0, 0, 1], "fov": 35, "resolution": [48, 48]},
+                "materials": {"m": {"type": "diffuse", "albedo": 0.7}},
+                "shapes": [
+                    {"type": "quad", "material": "m", "transform": [{"scale": 5.0 * s}, {"translate": at(0.0, 0.0, 0.0)}]},
+                    {"type": "cube", "material": "m", "transform": [{"scale": 0.5 * s}, {"rotate": {"axis": [0, 0, 1], "angle": 30}}, {"translate": at(0.0, 0.0, 0.5)}]},
+                    {"type": "quad", "emission": 4, "transform": [{"scale": 0.6 * s}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": at(0.5, -0.5, 3.0)}]}
+                ]
+            });
+            let scene = build(&scene.to_string());
+            assert!(
+                scene.accel.flat_packs().is_some(),
+                "scale {s:e}, offset {t:e}"
+            );
+            renders_the_scalar_loops_image(&scene);
+        }
+    }
+
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_through_a_tree() {
         let tree = mesh_box();
@@ -946,11 +978,11 @@ mod tests {
                 for &lanes in &widths {
                     let kernel = super::super::tile::Kernel::new(scene, &settings, lanes);
                     let want = if lanes == Lanes::Eight { 8 } else { 16 };
-                    assert_eq!(kernel.lanes(), want, "the Cornell box renders with packets");
+                    assert_eq!(kernel.lanes(), want, "the scene renders with packets");
                 }
                 let scalar = run(Lanes::Scalar);
                 let total: f64 = scalar.pixels.iter().map(|a| a.sum[0]).sum();
-                assert!(total > 0.0, "the Cornell box is lit");
+                assert!(total > 0.0, "the scene is lit");
                 assert_eq!(scalar.spp, 4);
                 assert_eq!(scalar.is_grouped(), target_error.is_some());
                 for &lanes in &widths {
