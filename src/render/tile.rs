@@ -188,18 +188,24 @@ impl<'a> Kernel<'a> {
             rays.fetch_add(c.rays, Ordering::Relaxed);
             shadow.fetch_add(c.shadow_rays, Ordering::Relaxed);
         };
+        // One chunk a task: rayon otherwise hands each thread a run of
+        // chunks to walk in order, and an adaptive pass, whose work sits in
+        // the noisy regions, left one thread idle while another walked the
+        // run that held them (2 threads: 5-15% fewer samples/s).
         if self.grouped {
             film.pixels
                 .par_chunks_mut(CHUNK)
                 .zip(film.diff.par_chunks_mut(CHUNK))
                 .zip(counts.par_iter_mut())
                 .enumerate()
+                .with_max_len(1)
                 .for_each(|(ci, ((chunk, diff), count))| work(ci, chunk, diff, count));
         } else {
             film.pixels
                 .par_chunks_mut(CHUNK)
                 .zip(counts.par_iter_mut())
                 .enumerate()
+                .with_max_len(1)
                 .for_each(|(ci, (chunk, count))| work(ci, chunk, &mut [], count));
         }
         PassTotals {
