@@ -928,7 +928,7 @@ components:
           type: boolean
           default: false
           description: |
-            After 16 samples of every pixel, give each chunk of 128 pixels
+            After 4 samples of every pixel, give each chunk of 128 pixels
             samples in proportion to its share of the image's error, so the
             image reaches target_error with fewer samples. Needs target_error.
     Scene:

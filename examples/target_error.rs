@@ -199,8 +199,8 @@ fn main() {
         return;
     }
     println!();
-    println!("| target | sampling | mean spp | seconds | estimated rel. RMSE | true rel. RMSE (± SE) | true / target | bias of the image mean, R G B (z) |");
-    println!("| ---: | --- | ---: | ---: | ---: | ---: | ---: | --- |");
+    println!("| target | sampling | mean spp | seconds | M samples/s | estimated rel. RMSE | true rel. RMSE (± SE) | true / target | bias of the image mean, R G B (z) |");
+    println!("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |");
     for &target in &targets {
         for adaptive in [false, true] {
             let s = Settings {
@@ -235,9 +235,10 @@ fn main() {
                 })
                 .collect();
             println!(
-                "| {target} | {} | {:.1} | {secs:.1} | {:.4} | {true_rmse:.4} ± {rmse_se:.4} | {:.2} | {} |",
+                "| {target} | {} | {:.1} | {secs:.2} | {:.2} | {:.4} | {true_rmse:.4} ± {rmse_se:.5} | {:.2} | {} |",
                 if adaptive { "adaptive" } else { "uniform" },
                 out.progress.mean_spp,
+                out.progress.paths as f64 / secs / 1e6,
                 est.sqrt(),
                 true_rmse / target,
                 bias.join(", ")

@@ -33,8 +33,13 @@ use super::tile::{Kernel, PassTotals};
 use super::{Film, Observer, Output, PassOptions, Progress, Settings};
 use std::time::Instant;
 
-/// Samples of every pixel before adaptive allocation starts.
-pub const ADAPTIVE_BASE: u32 = 16;
+/// Samples of every pixel before adaptive allocation starts: below the
+/// first uniform checkpoint, so that a target a uniform render meets there
+/// is met with fewer samples (a chunk's variance comes from 128 pixels ×
+/// 3 channels × 3 degrees of freedom even at 4). A target far off takes
+/// the same samples to 16 spp either way, since a chunk's count at most
+/// doubles per pass.
+pub const ADAPTIVE_BASE: u32 = 4;
 
 /// A chunk's relative variance is taken as at least this fraction of the
 /// mean chunk's when allocating.
@@ -97,7 +102,11 @@ pub(super) fn run(
     // The spp of the next checkpoint (uniform passes), or None for none.
     // Adaptive renders check uniformly too until every pixel has the base
     // count (a target the base already meets stops there).
-    let first = FIRST_CHECK;
+    let first = if adaptive {
+        FIRST_CHECK.min(ADAPTIVE_BASE)
+    } else {
+        FIRST_CHECK
+    };
     let mut check_at: Option<u32> = match (goal, cap) {
         (Some(_), Some(c)) => Some(first.min(c)),
         (Some(_), None) => Some(first),
