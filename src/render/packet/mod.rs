@@ -899,9 +899,9 @@ mod tests {
         renders_the_scalar_loops_image(&flat);
     }
 
-    /// At every scale and far from the origin, the flat list's queries
-    /// (which skip the boxes no lane's ray reaches, by a margin relative to
-    /// the magnitudes) find what the scalar queries find.
+    /// At every scale and far from the origin, where rounding is largest
+    /// relative to the scene, the flat list's pair tests find what the
+    /// scalar queries find.
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_at_every_scale() {
         for (s, t) in [
