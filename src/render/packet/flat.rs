@@ -244,20 +244,41 @@ fn test<S: Simd>(r: &Sheared<S>, tri: &[[f32; 4]; 3], t_max: S::F) -> Tested<S> 
     if inside.none() {
         return out;
     }
-    let det = u + v + w;
-    let t_scaled = u * az + v * bz + w * cz;
-    let dt_det = delta_t_det::<S>(
+    let max = [
         ax.abs().max(bx.abs()).max(cx.abs()),
         ay.abs().max(by.abs()).max(cy.abs()),
         az.abs().max(bz.abs()).max(cz.abs()),
-        u.abs().max(v.abs()).max(w.abs()),
+    ];
+    out.hit = inside;
+    hit_t::<S>(out, [u, v, w], [az, bz, cz], max, t_max)
+}
+
+/// The rest of a triangle's test for the lanes `x.hit` is inside, given
+/// its edge functions `e`, its vertices' sheared z and the largest
+/// magnitudes of its sheared coordinates: t times det, its error bound,
+/// and which lanes hit with `dt < t < t_max`.
+#[inline(always)]
+fn hit_t<S: Simd>(
+    mut x: Tested<S>,
+    e: [S::F; 3],
+    z: [S::F; 3],
+    max: [S::F; 3],
+    t_max: S::F,
+) -> Tested<S> {
+    let det = e[0] + e[1] + e[2];
+    let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
+    let dt_det = delta_t_det::<S>(
+        max[0],
+        max[1],
+        max[2],
+        e[0].abs().max(e[1].abs()).max(e[2].abs()),
     );
     let det_abs = det.abs();
     let t_det = S::F::from_bits(t_scaled.to_bits() ^ (det.to_bits() ^ det_abs.to_bits()));
-    out.hit = inside & t_det.gt(dt_det) & t_det.lt(t_max * det_abs);
-    out.t_scaled = t_scaled;
-    out.det = det;
-    out
+    x.hit = x.hit & t_det.gt(dt_det) & t_det.lt(t_max * det_abs);
+    x.t_scaled = t_scaled;
+    x.det = det;
+    x
 }
 
 /// What a pair's test gave every lane: the test of the triangle each lane
@@ -344,24 +365,20 @@ fn test_pair<S: Simd>(
     let e2 = S::F::select(sel, w2, w1);
     let z1 = S::F::select(sel, cz, bz);
     let z2 = S::F::select(sel, dz, cz);
-    let det = e0 + e1 + e2;
-    let t_scaled = e0 * az + e1 * z1 + e2 * z2;
-    let dt_det = delta_t_det::<S>(
+    let max = [
         max_of::<S>(sel, ax, bx, cx, dx),
         max_of::<S>(sel, ay, by, cy, dy),
         max_of::<S>(sel, az, bz, cz, dz),
-        e0.abs().max(e1.abs()).max(e2.abs()),
-    );
-    let det_abs = det.abs();
-    let t_det = S::F::from_bits(t_scaled.to_bits() ^ (det.to_bits() ^ det_abs.to_bits()));
-    out.x = Tested {
-        hit: (inside1 | inside2) & t_det.gt(dt_det) & t_det.lt(t_max * det_abs),
+    ];
+    let x = Tested {
+        hit: inside1 | inside2,
         on_edge: S::M::splat(false),
-        t_scaled,
+        t_scaled: zero,
         v: e1,
         w: e2,
-        det,
+        det: zero,
     };
+    out.x = hit_t::<S>(x, [e0, e1, e2], [az, z1, z2], max, t_max);
     out
 }
 
