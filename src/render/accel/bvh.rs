@@ -5,6 +5,12 @@
 //! obvhs builds (PLOC), keeping obvhs's tree and replacing its traversal,
 //! which tests children four at a time and primitives one at a time.
 //!
+//! Triangles so large that many rays hit them (the walls of a room around
+//! a detailed mesh) are kept out of the tree, in a flat list of packs that
+//! every ray tests first (see [`flat_share`]): in the tree they would make
+//! boxes around small geometry large, and a ray that hits one usually ends
+//! there, so the tree is entered only by rays that reach its box before it.
+//!
 //! Collapse: a node takes its binary node's two children and keeps opening
 //! the child of largest surface area until it has eight (Wald et al.'s
 //! greedy collapse); a binary leaf (at most eight primitives, by obvhs's
@@ -155,14 +161,25 @@ impl BoxRay {
 /// tree: every pack and primitive is tested, in order. A few dozen triangles
 /// (a Cornell box) fill a handful of packs whose boxes nearly every ray
 /// enters anyway, so box tests and ordering would cost more than they cull.
+/// A larger scene's flat list holds at most as many of its largest
+/// triangles.
 pub const FLAT_MAX_TRIANGLES: usize = 64;
 pub const FLAT_MAX_ANALYTIC: usize = 4;
 
+/// A triangle of a larger scene goes to the flat list when a ray crossing
+/// the scene at random hits it with probability at least 1 / this: by the
+/// surface area heuristic, its two sides' area over the surface area of the
+/// scene's box. The walls of a room are hit by a tenth of the rays each, a
+/// ceiling light of a fifth of the room's width by about one in a hundred.
+const FLAT_SHARE: f64 = 256.0;
+
 /// The tree.
 pub struct Bvh {
-    /// No nodes: test every pack and analytic primitive (see
-    /// [`FLAT_MAX_TRIANGLES`]).
-    flat: bool,
+    /// The first `flat` packs are the flat list, which every ray tests
+    /// first, in order; then the tree (see the module doc). Without nodes
+    /// (a small scene) the analytic primitives are tested after the packs,
+    /// in order too.
+    flat: usize,
     pub nodes: Vec<Node>,
     pub packs: Vec<TriPack>,
     /// The primitive id of each analytic leaf.
@@ -170,6 +187,7 @@ pub struct Bvh {
 }
 
 /// What the build needs to know of each primitive.
+#[derive(Clone, Copy)]
 pub struct BuildPrim {
     pub aabb: Aabb,
     /// The triangle's vertices, or None for an analytic primitive.
@@ -183,13 +201,36 @@ impl obvhs::Boundable for BuildPrim {
 }
 
 impl Bvh {
-    /// Builds the tree over `prims` (at least one), or the flat list when
-    /// they are few.
+    /// Builds the tree over `prims` (at least one), after the flat list of
+    /// its largest triangles; or only the flat list when they are few.
     pub fn build(prims: &[BuildPrim]) -> Self {
         let tris = prims.iter().filter(|p| p.tri.is_some()).count();
         if tris <= FLAT_MAX_TRIANGLES && prims.len() - tris <= FLAT_MAX_ANALYTIC {
-            return Self::flat(prims);
+            return Self::flat(prims, (0..prims.len() as u32).collect());
         }
+        let large = flat_share(prims);
+        if large.is_empty() {
+            let mut out = Self::flat(prims, Vec::new());
+            out.tree(prims, None);
+            return out;
+        }
+        let mut in_flat = vec![false; prims.len()];
+        for &i in &large {
+            in_flat[i as usize] = true;
+        }
+        let rest: Vec<u32> = (0..prims.len() as u32)
+            .filter(|&i| !in_flat[i as usize])
+            .collect();
+        let sub: Vec<BuildPrim> = rest.iter().map(|&i| prims[i as usize]).collect();
+        let mut out = Self::flat(prims, large);
+        out.tree(&sub, Some(&rest));
+        out
+    }
+
+    /// Adds the tree over `prims` to the flat list: their packs after the
+    /// flat list's. `ids` maps an index into `prims` to the primitive's id
+    /// (None: the same).
+    fn tree(&mut self, prims: &[BuildPrim], ids: Option<&[u32]>) {
         // One primitive per binary leaf: the collapse below decides which
         // subtrees become packs.
         let params = obvhs::BvhBuildParams {
@@ -198,55 +239,104 @@ impl Bvh {
         };
         let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
         let counts = subtree_counts(&bvh2);
-        let mut out = Bvh {
-            flat: false,
-            nodes: Vec::with_capacity(prims.len() / 16 + 1),
-            packs: Vec::with_capacity(prims.len() / 6 + 1),
-            analytic: Vec::new(),
-        };
+        self.nodes.reserve(prims.len() / 16 + 1);
+        self.packs.reserve(prims.len() / 6 + 1);
         let c = Collapse {
             b2: &bvh2,
             prims,
             counts: &counts,
         };
-        c.node(&mut out, 0);
+        c.node(self, 0);
         drop(bvh2);
-        out.nodes = on_huge_pages(out.nodes);
-        out.packs = on_huge_pages(out.packs);
-        out
+        if let Some(ids) = ids {
+            for pack in &mut self.packs[self.flat..] {
+                for id in &mut pack.ids {
+                    *id = ids[*id as usize];
+                }
+            }
+            for id in &mut self.analytic {
+                *id = ids[*id as usize];
+            }
+        }
+        self.nodes = on_huge_pages(std::mem::take(&mut self.nodes));
+        self.packs = on_huge_pages(std::mem::take(&mut self.packs));
     }
-}
 
-impl Bvh {
-    /// Whether this is the flat list (no nodes).
-    pub fn is_flat(&self) -> bool {
+    /// The number of packs in the flat list: the first of [`Bvh::packs`].
+    pub fn flat_len(&self) -> usize {
         self.flat
     }
 
-    /// Every triangle in packs in the order given (the builder gives a
-    /// shape's triangles together), and the analytic primitives.
-    fn flat(prims: &[BuildPrim]) -> Self {
-        let (mut tris, mut ids, mut analytic) = (Vec::new(), Vec::new(), Vec::new());
-        for (i, p) in prims.iter().enumerate() {
-            match p.tri {
-                Some(t) => {
-                    tris.push(t);
-                    ids.push(i as u32);
-                }
-                None => analytic.push(i as u32),
+    /// Whether there is a tree after the flat list.
+    pub fn has_tree(&self) -> bool {
+        !self.nodes.is_empty()
+    }
+
+    /// The box around the tree's primitives (min, max), if there is a
+    /// tree.
+    pub fn tree_bounds(&self) -> Option<([f32; 3], [f32; 3])> {
+        let root = self.nodes.first()?;
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for slot in (0..WIDTH).filter(|&s| root.child[s] != EMPTY) {
+            let (a, b) = root.bounds(slot);
+            for k in 0..3 {
+                lo[k] = lo[k].min(a[k]);
+                hi[k] = hi[k].max(b[k]);
             }
         }
+        Some((lo, hi))
+    }
+
+    /// The flat list of primitives `ids` (indices into `prims`, in order):
+    /// its triangles in packs in the order given (the builder gives a
+    /// shape's triangles together, so a quad's two share a pack), and its
+    /// analytic primitives.
+    fn flat(prims: &[BuildPrim], ids: Vec<u32>) -> Self {
+        let (mut tris, mut tri_ids, mut analytic) = (Vec::new(), Vec::new(), Vec::new());
+        for i in ids {
+            match prims[i as usize].tri {
+                Some(t) => {
+                    tris.push(t);
+                    tri_ids.push(i);
+                }
+                None => analytic.push(i),
+            }
+        }
+        let packs: Vec<TriPack> = tris
+            .chunks(LANES)
+            .zip(tri_ids.chunks(LANES))
+            .map(|(t, i)| TriPack::new(t, i))
+            .collect();
         Bvh {
-            flat: true,
+            flat: packs.len(),
             nodes: Vec::new(),
-            packs: tris
-                .chunks(LANES)
-                .zip(ids.chunks(LANES))
-                .map(|(t, i)| TriPack::new(t, i))
-                .collect(),
+            packs,
             analytic,
         }
     }
+}
+
+/// The triangles of `prims` for the flat list of a scene with a tree: those
+/// a random ray hits with probability at least 1 / [`FLAT_SHARE`], at most
+/// [`FLAT_MAX_TRIANGLES`] of them (the largest), in the order given.
+fn flat_share(prims: &[BuildPrim]) -> Vec<u32> {
+    let scene = prims.iter().fold(Aabb::empty(), |b, p| b.union(&p.aabb));
+    // Both sides' area is |cross|; the box's surface twice its half area.
+    let least = 2.0 * scene.half_area() as f64 / FLAT_SHARE;
+    let mut large: Vec<(f64, u32)> = prims
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let [a, b, c] = p.tri?;
+            let area = (b - a).cross(c - a).length() as f64;
+            (area >= least).then_some((area, i as u32))
+        })
+        .collect();
+    large.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+    large.truncate(FLAT_MAX_TRIANGLES);
+    let mut ids: Vec<u32> = large.into_iter().map(|(_, i)| i).collect();
+    ids.sort_unstable();
+    ids
 }
 
 /// The binary tree being collapsed, with the primitive count of every
@@ -454,20 +544,36 @@ impl Bvh {
     /// itself).
     #[inline(always)]
     pub fn closest(&self, ray: &Ray, mut leaf: impl FnMut(Leaf, f32) -> Option<f32>) {
-        if self.flat {
-            let mut t_best = ray.t_max;
-            let leaves = (0..self.packs.len())
-                .map(|p| Leaf::Packs(p, 1))
-                .chain((0..self.analytic.len()).map(Leaf::Analytic));
-            for l in leaves {
-                if let Some(t) = leaf(l, t_best) {
+        let mut t_best = ray.t_max;
+        for p in 0..self.flat {
+            if let Some(t) = leaf(Leaf::Packs(p, 1), t_best) {
+                t_best = t;
+            }
+        }
+        if self.nodes.is_empty() {
+            for a in 0..self.analytic.len() {
+                if let Some(t) = leaf(Leaf::Analytic(a), t_best) {
                     t_best = t;
                 }
             }
             return;
         }
+        self.closest_in_tree(ray, t_best, leaf);
+    }
+
+    /// [`Bvh::closest`] in the tree alone (none without one), for hits
+    /// nearer than `t_best`.
+    #[inline(always)]
+    pub fn closest_in_tree(
+        &self,
+        ray: &Ray,
+        mut t_best: f32,
+        mut leaf: impl FnMut(Leaf, f32) -> Option<f32>,
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
         let br = BoxRay::new(ray);
-        let mut t_best = ray.t_max;
         let mut stack = Stack::new();
         let mut current = 0u32;
         loop {
@@ -523,12 +629,20 @@ impl Bvh {
     /// finding it early ends the search.
     #[inline(always)]
     pub fn any(&self, ray: &Ray, mut leaf: impl FnMut(Leaf) -> bool) -> bool {
-        if self.flat {
-            return (0..self.packs.len()).any(|p| leaf(Leaf::Packs(p, 1)))
-                || (0..self.analytic.len()).any(|a| leaf(Leaf::Analytic(a)));
+        if (0..self.flat).any(|p| leaf(Leaf::Packs(p, 1))) {
+            return true;
         }
+        if self.nodes.is_empty() {
+            return (0..self.analytic.len()).any(|a| leaf(Leaf::Analytic(a)));
+        }
+        self.any_in_tree(ray, leaf)
+    }
+
+    /// [`Bvh::any`] in the tree alone (false without one).
+    #[inline(always)]
+    pub fn any_in_tree(&self, ray: &Ray, mut leaf: impl FnMut(Leaf) -> bool) -> bool {
         let mut found = false;
-        self.closest(ray, |l, _| {
+        self.closest_in_tree(ray, ray.t_max, |l, _| {
             if leaf(l) {
                 found = true;
                 // Nothing is nearer than 0: every remaining box is closed.
@@ -572,36 +686,44 @@ impl Bvh {
             + self.analytic.len() * 4
     }
 
-    /// The expected cost of a random ray by the surface area heuristic, in
-    /// box tests (a node test counts 1, a leaf test 1): Σ over nodes and
-    /// leaves of their area over the root's. What the build minimizes, and a
-    /// measure of the tree that does not depend on the machine.
+    /// The expected cost of a random ray crossing the scene's box by the
+    /// surface area heuristic, in tests (a node, a leaf or a flat pack
+    /// counts 1): every flat pack, then Σ over the tree's nodes and leaves
+    /// of their area over the scene's. What the build minimizes, and a
+    /// measure of the structure that does not depend on the machine.
     pub fn sah_cost(&self) -> f64 {
-        let Some(root) = self.nodes.first() else {
-            return 0.0;
+        let flat = (self.flat
+            + if self.nodes.is_empty() {
+                self.analytic.len()
+            } else {
+                0
+            }) as f64;
+        let Some((mut lo, mut hi)) = self.tree_bounds() else {
+            return flat;
         };
-        fn used(n: &Node) -> impl Iterator<Item = usize> + '_ {
-            (0..WIDTH).filter(move |&s| n.child[s] != EMPTY)
-        }
-        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-        for slot in used(root) {
-            let (a, b) = root.bounds(slot);
+        let root_area = half_area(lo, hi);
+        for v in self.packs[..self.flat].iter().flat_map(|p| p.v.iter()) {
             for k in 0..3 {
-                lo[k] = lo[k].min(a[k]);
-                hi[k] = hi[k].max(b[k]);
+                let c = v[k].as_array();
+                lo[k] = c.iter().fold(lo[k], |m, &x| m.min(x));
+                hi[k] = c.iter().fold(hi[k], |m, &x| m.max(x));
             }
         }
-        let root_area = half_area(lo, hi);
-        if root_area <= 0.0 {
-            return 0.0;
+        let scene_area = half_area(lo, hi);
+        if scene_area <= 0.0 {
+            return flat;
         }
         let children: f64 = self
             .nodes
             .iter()
-            .flat_map(|n| used(n).map(|slot| n.bounds(slot)))
+            .flat_map(|n| {
+                (0..WIDTH)
+                    .filter(|&s| n.child[s] != EMPTY)
+                    .map(|s| n.bounds(s))
+            })
             .map(|(a, b)| half_area(a, b))
             .sum();
-        1.0 + children / root_area
+        flat + (root_area + children) / scene_area
     }
 }
 

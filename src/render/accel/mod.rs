@@ -3,7 +3,8 @@
 //! disks — in one eight-wide BVH (`bvh`): eight child boxes per node and
 //! leaves of one or two packs of eight triangles (`pack`), each tested
 //! against a ray in one AVX2 pass. A scene of a few dozen triangles (a
-//! Cornell box) gets no tree, only its packs, all tested.
+//! Cornell box) gets no tree, only its packs, all tested; a larger scene's
+//! largest triangles (a room's walls) are such a flat list before its tree.
 //!
 //! Every triangle test is the watertight one of Woop, Benthin and Wald
 //! (2013), lane by lane the arithmetic of [`TriRay::intersect`], so no ray
@@ -161,12 +162,22 @@ impl Accel {
         (words, index)
     }
 
-    /// The packs of a flat list of triangles only (a small scene: see
-    /// `bvh::FLAT_MAX_TRIANGLES`), which every ray tests in order; None for
-    /// a tree or a list with analytic primitives.
+    /// The packs of the flat list, which every ray tests first, in order
+    /// (a small scene's every triangle, a larger one's largest: see `bvh`);
+    /// None when that list has analytic primitives too (a small scene with
+    /// spheres or disks).
     pub fn flat_packs(&self) -> Option<&[TriPack]> {
-        let bvh = self.bvh.as_ref()?;
-        (bvh.is_flat() && bvh.analytic.is_empty()).then_some(&bvh.packs[..])
+        let Some(bvh) = self.bvh.as_ref() else {
+            return Some(&[]);
+        };
+        (bvh.has_tree() || bvh.analytic.is_empty()).then_some(&bvh.packs[..bvh.flat_len()])
+    }
+
+    /// The box (min, max) around everything past the flat list, if there is
+    /// a tree: a ray that does not enter it before its end need not search
+    /// the tree.
+    pub fn tree_bounds(&self) -> Option<([f32; 3], [f32; 3])> {
+        self.bvh.as_ref()?.tree_bounds()
     }
 
     /// Whether any primitive is analytic (a sphere or a disk).
@@ -199,19 +210,57 @@ impl Accel {
             b1: 0.0,
             b2: 0.0,
         };
-        bvh.closest(ray, |leaf, t_max| match leaf {
+        bvh.closest(ray, |leaf, t_max| {
+            self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best)
+        });
+        (best.prim != u32::MAX).then_some(best)
+    }
+
+    /// [`Accel::intersect`] in the tree alone, past the flat list (see
+    /// [`Accel::flat_packs`]): for lanes of rays that tested the flat list
+    /// themselves, with `ray.t_max` the hit they found there. Together the
+    /// two find exactly what `intersect` finds.
+    #[inline]
+    pub fn intersect_tree(&self, ray: &Ray) -> Option<Hit> {
+        let bvh = self.bvh.as_ref()?;
+        let tr = TriRay::new(ray);
+        let mut best = Hit {
+            t: ray.t_max,
+            prim: u32::MAX,
+            b1: 0.0,
+            b2: 0.0,
+        };
+        bvh.closest_in_tree(ray, ray.t_max, |leaf, t_max| {
+            self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best)
+        });
+        (best.prim != u32::MAX).then_some(best)
+    }
+
+    /// Tests one leaf for hits nearer than `t_max` and `best`, recording
+    /// the nearest in `best`; returns its distance if it found one.
+    #[inline(always)]
+    fn closest_in_leaf(
+        &self,
+        bvh: &Bvh,
+        tr: &TriRay,
+        ray: &Ray,
+        leaf: Leaf,
+        t_max: f32,
+        best: &mut Hit,
+    ) -> Option<f32> {
+        match leaf {
             Leaf::Packs(first, count) => {
                 let mut found = None;
                 for pack in first..first + count {
                     let t_max = found.unwrap_or(t_max);
-                    let lanes = bvh.packs[pack].test(&tr, t_max);
+                    let lanes = bvh.packs[pack].test(tr, t_max);
                     let ids = &bvh.packs[pack].ids;
                     let mut hits = lanes.hits;
                     while hits != 0 {
                         let l = hits.trailing_zeros() as usize;
                         hits &= hits - 1;
                         if lanes.t[l] < best.t {
-                            best = Hit {
+                            *best = Hit {
                                 t: lanes.t[l],
                                 prim: ids[l],
                                 b1: lanes.b1[l],
@@ -227,7 +276,7 @@ impl Accel {
                         edge &= edge - 1;
                         let p = bvh.packs[pack].triangle(l);
                         if let Some((t, b1, b2)) = tr.intersect(&p, best.t) {
-                            best = Hit {
+                            *best = Hit {
                                 t,
                                 prim: ids[l],
                                 b1,
@@ -242,7 +291,7 @@ impl Accel {
             Leaf::Analytic(i) => {
                 let prim = bvh.analytic[i];
                 let t = self.analytic(prim, ray, t_max)?;
-                best = Hit {
+                *best = Hit {
                     t,
                     prim,
                     b1: 0.0,
@@ -250,8 +299,7 @@ impl Accel {
                 };
                 Some(t)
             }
-        });
-        (best.prim != u32::MAX).then_some(best)
+        }
     }
 
     /// Whether anything but primitive `skip` (an index into the list the
@@ -269,9 +317,26 @@ impl Accel {
             return false;
         };
         let tr = TriRay::new(ray);
-        bvh.any(ray, |leaf| match leaf {
+        bvh.any(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip))
+    }
+
+    /// [`Accel::occluded`] by the tree alone, past the flat list (see
+    /// [`Accel::intersect_tree`]).
+    #[inline]
+    pub fn occluded_tree(&self, ray: &Ray, skip: Option<u32>) -> bool {
+        let Some(bvh) = self.bvh.as_ref() else {
+            return false;
+        };
+        let tr = TriRay::new(ray);
+        bvh.any_in_tree(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip))
+    }
+
+    /// Whether something in `leaf` but `skip` blocks the ray.
+    #[inline(always)]
+    fn blocks(&self, bvh: &Bvh, tr: &TriRay, ray: &Ray, leaf: Leaf, skip: Option<u32>) -> bool {
+        match leaf {
             Leaf::Packs(first, count) => (first..first + count).any(|pack| {
-                let lanes = bvh.packs[pack].test(&tr, ray.t_max);
+                let lanes = bvh.packs[pack].test(tr, ray.t_max);
                 let ids = &bvh.packs[pack].ids;
                 // The skipped primitive may fill several lanes (a pack
                 // repeats its last triangle); only hits are checked for it.
@@ -306,7 +371,7 @@ impl Accel {
                 let prim = bvh.analytic[i];
                 skip != Some(prim) && self.analytic(prim, ray, ray.t_max).is_some()
             }
-        })
+        }
     }
 
     #[inline]
@@ -470,6 +535,39 @@ mod tests {
         agrees_with_brute_force(&accel, &prims, &spheres, &disks, 150);
     }
 
+    /// The soup inside a few triangles large enough for the flat list (a
+    /// room's walls), given first, so the tree's primitive ids are not its
+    /// own indices.
+    fn walled_soup() -> (Vec<Prim>, Vec<Sphere>, Vec<Disk>) {
+        let (soup, spheres, disks) = soup(3000, 6);
+        let mut rng = Pcg::new(5);
+        let mut prims: Vec<Prim> = (0..10)
+            .map(|i| {
+                let c = v(&mut rng, 4.0);
+                let p = [c, c + v(&mut rng, 9.0), c + v(&mut rng, 9.0)];
+                Prim::Tri { p, tri: 3000 + i }
+            })
+            .collect();
+        prims.extend(soup);
+        (prims, spheres, disks)
+    }
+
+    #[test]
+    fn the_flat_list_and_the_tree_find_what_testing_every_primitive_finds() {
+        let (prims, spheres, disks) = walled_soup();
+        let accel = Accel::build(prims.clone(), spheres.clone(), disks.clone());
+        let bvh = accel.bvh.as_ref().unwrap();
+        assert!(bvh.has_tree(), "a tree");
+        assert!(bvh.flat_len() >= 1, "the walls are a flat list");
+        let flat: Vec<u32> = bvh.packs[..bvh.flat_len()]
+            .iter()
+            .flat_map(|p| p.ids)
+            .collect();
+        assert!(flat.iter().all(|&id| id < 10), "only walls: {flat:?}");
+        agrees_with_brute_force(&accel, &prims, &spheres, &disks, 5000);
+        gives_back_every_primitive(&accel, &prims);
+    }
+
     fn agrees_with_brute_force(
         accel: &Accel,
         prims: &[Prim],
@@ -507,6 +605,10 @@ mod tests {
     fn a_hit_gives_back_its_primitive() {
         let (prims, spheres, disks) = soup(3000, 6);
         let accel = Accel::build(prims.clone(), spheres, disks);
+        gives_back_every_primitive(&accel, &prims);
+    }
+
+    fn gives_back_every_primitive(accel: &Accel, prims: &[Prim]) {
         for (id, p) in prims.iter().enumerate() {
             match (p, accel.prim(id as u32)) {
                 (Prim::Tri { p, tri }, PrimRef::Tri { p: q, tri: t }) => {

@@ -458,6 +458,8 @@ fn lane_ray<S: Simd>(o: V3<S::F>, d: V3<S::F>, l: usize, t_max: f32) -> Ray {
 /// What the closest-hit query found per lane.
 pub(super) struct Hits<S: Simd> {
     pub hit: S::M,
+    /// The hit's distance (∞ where there is none).
+    pub t: S::F,
     pub prim: S::U,
     pub b1: S::F,
     pub b2: S::F,
@@ -543,7 +545,13 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
     }
     let hit = !prim.eq(S::U::splat(u32::MAX));
     let (b1, b2) = (bv / bdet, bw / bdet);
-    Hits { hit, prim, b1, b2 }
+    Hits {
+        hit,
+        t: best_t,
+        prim,
+        b1,
+        b2,
+    }
 }
 
 /// Whether anything but each lane's primitive `skip` blocks its segment

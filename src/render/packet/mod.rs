@@ -2,9 +2,13 @@
 //! their state in lanes, every step between ray queries — camera rays,
 //! hit points, emission and its MIS weight, light sampling, the BSDF,
 //! roulette, ray spawning, and the samplers' random numbers — computed for
-//! all lanes in a few vector instructions without a branch per path. Rays
-//! are still traced one lane at a time through the BVH (incoherent rays
-//! gain little from packets; Embree falls back to single rays for them too).
+//! all lanes in a few vector instructions without a branch per path. Every
+//! lane's ray is tested against the accel's flat list at once (`flat`: a
+//! small scene's every triangle, a larger one's largest, such as a room's
+//! walls); only the lanes whose rays enter the tree's box before their flat
+//! hit then search the tree, one lane at a time (incoherent rays gain
+//! little from packets there; Embree falls back to single rays for them
+//! too).
 //! A lane whose path ends takes the next sample of the tile, so the lanes
 //! stay full until the tile's last samples. Shadow rays, which only some
 //! lanes cast at a vertex, wait in a queue and are traced a full vector at
@@ -53,9 +57,14 @@ pub(super) struct PacketScene<'a> {
     prim_word: Vec<u32>,
     /// The mixed seed the lane sampler starts from: the scalar sampler's.
     sampler_seed: u64,
-    /// The scene's triangles when they are a flat list (a small scene):
-    /// then every lane's ray is tested at once (`flat`).
+    /// The flat list (a small scene's every triangle, a larger one's
+    /// largest), which every lane's ray tests at once (`flat`); None when
+    /// it is empty.
     flat: Option<flat::FlatList<'a>>,
+    /// The box around the tree past the flat list, if there is one: the
+    /// lanes whose rays enter it before their flat hit search the tree one
+    /// by one.
+    tree: Option<Bounds>,
     /// Each primitive's shape.
     prim_shape: Table,
     /// Per shape: albedo (0 without material), whether it has a material
@@ -236,7 +245,10 @@ impl<'a> PacketScene<'a> {
             words,
             prim_word,
             sampler_seed: lane_seed(settings),
-            flat: scene.accel.flat_packs().map(flat::FlatList::new),
+            flat: Some(scene.accel.flat_packs()?)
+                .filter(|p| !p.is_empty())
+                .map(flat::FlatList::new),
+            tree: scene.accel.tree_bounds().map(|(lo, hi)| Bounds { lo, hi }),
             prim_shape: Table::new(prim_shape),
             albedo: f3(albedo),
             has_material: Table::new(has_material),
@@ -318,6 +330,38 @@ unsafe fn vertex<S: Simd>(words: &[f32], word: S::U, v: u32) -> V3<S::F> {
         (x + S::U::splat(8)).gather_f32(words),
         (x + S::U::splat(16)).gather_f32(words),
     )
+}
+
+/// A box the lanes' rays are tested against: its minima and maxima.
+struct Bounds {
+    lo: [f32; 3],
+    hi: [f32; 3],
+}
+
+impl Bounds {
+    /// The lanes whose ray o + t·d meets the box for some t in [0, t_max]:
+    /// a slab test, widened at both ends by 2⁻¹⁰ of the distances, so that
+    /// its rounding never turns away a ray that the tree's own box tests
+    /// let in (they compute the same distances another way).
+    #[inline(always)]
+    fn enters<S: Simd>(&self, o: V3<S::F>, d: V3<S::F>, t_max: S::F) -> S::M {
+        let (tiny, slack) = (S::F::splat(1e-30), S::F::splat(1.0 / 1024.0));
+        let mut near = S::F::splat(f32::NEG_INFINITY);
+        let mut far = S::F::splat(f32::INFINITY);
+        for (axis, (oa, da)) in [(o.x, d.x), (o.y, d.y), (o.z, d.z)].into_iter().enumerate() {
+            // A zero component would give 0·∞ = NaN on a face through the
+            // origin; a tiny one keeps every distance finite or ±∞.
+            let da = S::F::select(da.abs().lt(tiny), tiny.copysign(da), da);
+            let inv = S::F::splat(1.0) / da;
+            let a = (S::F::splat(self.lo[axis]) - oa) * inv;
+            let b = (S::F::splat(self.hi[axis]) - oa) * inv;
+            near = near.max(a.min(b));
+            far = far.min(a.max(b));
+        }
+        let near = near - near.abs() * slack;
+        let far = far + far.abs() * slack;
+        near.le(far) & far.ge(S::F::zero()) & near.le(t_max + t_max * slack)
+    }
 }
 
 /// [`super::geometry::next_up`] for lanes.
@@ -426,7 +470,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     let rr_depth = k.params.rr_depth;
     let inv_pi = splat(std::f32::consts::FRAC_1_PI);
     // Per-lane scratch for the ray queries.
-    let mut lane = [[0.0f32; 16]; 6];
+    let mut lane = [[0.0f32; 16]; 7];
     let (mut b1s, mut b2s) = ([0.0f32; 16], [0.0f32; 16]);
     let mut prims = [0u32; 16];
     loop {
@@ -490,46 +534,59 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
             break;
         }
 
-        // Closest hits: all lanes at once in a flat list, else lane by lane.
+        // Closest hits: all lanes at once in the flat list, then lane by
+        // lane in the tree for the rays that enter its box before their
+        // flat hit.
         c.rays += active.count_ones() as u64;
-        let (hit, prim, b1, b2) = match &ps.flat {
+        let (mut hit, mut prim, mut b1, mut b2, t) = match &ps.flat {
             Some(list) => {
                 let h = flat::closest::<S>(list, p.o, p.d, p.active);
-                (h.hit, h.prim, h.b1, h.b2)
+                (h.hit, h.prim, h.b1, h.b2, h.t)
             }
-            None => {
-                for (v, out) in [p.o.x, p.o.y, p.o.z, p.d.x, p.d.y, p.d.z]
-                    .into_iter()
-                    .zip(lane.iter_mut())
-                {
-                    v.store(out);
-                }
-                let mut hit_bits = 0u32;
-                let mut bits = active;
-                while bits != 0 {
-                    let l = bits.trailing_zeros() as usize;
-                    bits &= bits - 1;
-                    let ray = Ray::new(
-                        Vec3::new(lane[0][l], lane[1][l], lane[2][l]),
-                        Vec3::new(lane[3][l], lane[4][l], lane[5][l]),
-                    );
-                    if let Some(h) = scene.accel.intersect(&ray) {
-                        hit_bits |= 1 << l;
-                        prims[l] = h.prim;
-                        b1s[l] = h.b1;
-                        b2s[l] = h.b2;
-                    } else {
-                        prims[l] = 0;
-                    }
-                }
-                (
-                    S::M::from_bits(hit_bits),
-                    S::U::load(&prims),
-                    S::F::load(&b1s),
-                    S::F::load(&b2s),
-                )
-            }
+            None => (
+                S::M::splat(false),
+                usplat(0),
+                S::F::zero(),
+                S::F::zero(),
+                splat(f32::INFINITY),
+            ),
         };
+        let search = match &ps.tree {
+            Some(b) => (p.active & b.enters::<S>(p.o, p.d, t)).bits(),
+            None => 0,
+        };
+        if search != 0 {
+            for (v, out) in [p.o.x, p.o.y, p.o.z, p.d.x, p.d.y, p.d.z, t]
+                .into_iter()
+                .zip(lane.iter_mut())
+            {
+                v.store(out);
+            }
+            prim.store(&mut prims);
+            b1.store(&mut b1s);
+            b2.store(&mut b2s);
+            let mut hit_bits = hit.bits();
+            let mut bits = search;
+            while bits != 0 {
+                let l = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let ray = Ray {
+                    o: Vec3::new(lane[0][l], lane[1][l], lane[2][l]),
+                    d: Vec3::new(lane[3][l], lane[4][l], lane[5][l]),
+                    t_max: lane[6][l],
+                };
+                if let Some(h) = scene.accel.intersect_tree(&ray) {
+                    hit_bits |= 1 << l;
+                    prims[l] = h.prim;
+                    b1s[l] = h.b1;
+                    b2s[l] = h.b2;
+                }
+            }
+            hit = S::M::from_bits(hit_bits);
+            prim = S::U::load(&prims);
+            b1 = S::F::load(&b1s);
+            b2 = S::F::load(&b2s);
+        }
         // Lanes that hit nothing read primitive 0 (masked out below).
         let prim = S::U::select(hit, prim, usplat(0));
 
@@ -753,33 +810,34 @@ fn trace_shadows<S: Simd>(
 ) {
     debug_assert!(count <= S::W && count <= QUEUE);
     let valid = S::M::from_bits(((1u64 << count) - 1) as u32);
-    let lit = match &ps.flat {
+    let (qo, qd) = (&queue.o, &queue.d);
+    let o = V3::new(S::F::load(&qo[0]), S::F::load(&qo[1]), S::F::load(&qo[2]));
+    let d = V3::new(S::F::load(&qd[0]), S::F::load(&qd[1]), S::F::load(&qd[2]));
+    let mut lit = match &ps.flat {
         Some(list) => {
-            let (o, d) = (&queue.o, &queue.d);
-            let o = V3::new(S::F::load(&o[0]), S::F::load(&o[1]), S::F::load(&o[2]));
-            let d = V3::new(S::F::load(&d[0]), S::F::load(&d[1]), S::F::load(&d[2]));
             let skip = S::U::load(&queue.skip);
-            valid
-                .and_not(flat::occluded::<S>(list, o, d, skip, valid))
-                .bits()
+            valid.and_not(flat::occluded::<S>(list, o, d, skip, valid))
         }
-        None => {
-            let mut lit = 0u32;
-            for i in 0..count {
-                let (o, d) = (&queue.o, &queue.d);
-                let ray = Ray {
-                    o: Vec3::new(o[0][i], o[1][i], o[2][i]),
-                    d: Vec3::new(d[0][i], d[1][i], d[2][i]),
-                    t_max: 1.0,
-                };
-                if !scene.accel.occluded(&ray, Some(queue.skip[i])) {
-                    lit |= 1 << i;
-                }
-            }
-            lit
-        }
+        None => valid,
     };
-    radiance.resolve(queue, count, lit, sink);
+    if let Some(b) = &ps.tree {
+        let mut bits = (lit & b.enters::<S>(o, d, S::F::splat(1.0))).bits();
+        let mut blocked = 0u32;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let ray = Ray {
+                o: Vec3::new(qo[0][i], qo[1][i], qo[2][i]),
+                d: Vec3::new(qd[0][i], qd[1][i], qd[2][i]),
+                t_max: 1.0,
+            };
+            if scene.accel.occluded_tree(&ray, Some(queue.skip[i])) {
+                blocked |= 1 << i;
+            }
+        }
+        lit = lit.and_not(S::M::from_bits(blocked));
+    }
+    radiance.resolve(queue, count, lit.bits(), sink);
 }
 
 #[cfg(test)]
@@ -795,20 +853,54 @@ mod tests {
     }
 
     /// The Cornell box with its short box replaced by a corrugated sheet of
-    /// 800 flat triangles: too many for the flat list, so rays go through
-    /// the tree lane by lane.
+    /// 800 flat triangles: too many for a flat list of all, so the walls,
+    /// the light and the tall box are the flat list and the sheet is the
+    /// tree, searched lane by lane.
     fn mesh_box() -> super::super::Scene {
         let mut scene: serde_json::Value =
             serde_json::from_str(bundled("cornell-box").expect("bundled scene")).unwrap();
         let shapes = scene["shapes"].as_array_mut().unwrap();
         let short = shapes.iter().position(|s| s["type"] == "cube").unwrap();
-        let n = 20;
+        let material = shapes[short]["material"].clone();
+        shapes[short] = grid(20, -0.9, 0.15, serde_json::json!({ "material": material }));
+        build(&scene.to_string())
+    }
+
+    /// The sheet of [`mesh_box`] lit by a grid of 128 small emitting
+    /// triangles above it, and nothing else: no triangle is large enough
+    /// for the flat list, so every ray searches the tree.
+    fn mesh_only() -> super::super::Scene {
+        let mut scene: serde_json::Value =
+            serde_json::from_str(bundled("cornell-box").expect("bundled scene")).unwrap();
+        let material = scene["shapes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["type"] == "cube")
+            .unwrap()["material"]
+            .clone();
+        scene["shapes"] = serde_json::json!([
+            grid(20, -0.9, 0.15, serde_json::json!({ "material": material })),
+            grid(
+                8,
+                0.9,
+                0.0,
+                serde_json::json!({ "emission": [8.0, 8.0, 8.0] })
+            ),
+        ]);
+        build(&scene.to_string())
+    }
+
+    /// A mesh of n × n squares over x, z in [0, 0.6] × [0.1, 0.7] at height
+    /// y, every other vertex raised by `bump`, facing down (−y), with the
+    /// surface keys of `surface`.
+    fn grid(n: usize, y: f64, bump: f64, mut surface: serde_json::Value) -> serde_json::Value {
         let (mut positions, mut indices) = (Vec::new(), Vec::new());
         for i in 0..=n {
             for j in 0..=n {
                 let (x, z) = (i as f64 / n as f64, j as f64 / n as f64);
-                let y = 0.15 * ((i + j) % 2) as f64;
-                positions.push([0.6 * x, -0.9 + y, 0.1 + 0.6 * z]);
+                let up = bump * ((i + j) % 2) as f64;
+                positions.push([0.6 * x, y + up, 0.1 + 0.6 * z]);
             }
         }
         for i in 0..n {
@@ -818,11 +910,10 @@ mod tests {
                 indices.push([a + 1, a + n + 1, a + n + 2]);
             }
         }
-        let material = shapes[short]["material"].clone();
-        shapes[short] = serde_json::json!({
-            "type": "mesh", "material": material, "positions": positions, "indices": indices,
-        });
-        build(&scene.to_string())
+        surface["type"] = "mesh".into();
+        surface["positions"] = serde_json::json!(positions);
+        surface["indices"] = serde_json::json!(indices);
+        surface
     }
 
     /// The packet loop renders the image the scalar loop renders: fed the
@@ -831,7 +922,7 @@ mod tests {
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image() {
         let flat = build(bundled("cornell-box").expect("bundled scene"));
-        assert!(flat.accel.flat_packs().is_some());
+        assert!(flat.accel.tree_bounds().is_none());
         renders_the_scalar_loops_image(&flat);
     }
 
@@ -895,7 +986,7 @@ mod tests {
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_of_unpaired_triangles() {
         let flat = build(&with_a_triangle_first(bundled("cornell-box").unwrap()));
-        assert!(flat.accel.flat_packs().is_some());
+        assert!(flat.accel.tree_bounds().is_none());
         renders_the_scalar_loops_image(&flat);
     }
 
@@ -924,7 +1015,7 @@ mod tests {
             });
             let scene = build(&scene.to_string());
             assert!(
-                scene.accel.flat_packs().is_some(),
+                scene.accel.tree_bounds().is_none(),
                 "scale {s:e}, offset {t:e}"
             );
             renders_the_scalar_loops_image(&scene);
@@ -934,7 +1025,18 @@ mod tests {
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_through_a_tree() {
         let tree = mesh_box();
-        assert!(tree.accel.flat_packs().is_none());
+        assert!(tree.accel.tree_bounds().is_some());
+        // The five walls, the light and the tall box: 24 triangles.
+        let flat = tree.accel.flat_packs().unwrap();
+        assert_eq!(flat.len(), 3, "the walls, the light and the tall box");
+        renders_the_scalar_loops_image(&tree);
+    }
+
+    #[test]
+    fn the_packet_loop_renders_the_scalar_loops_image_through_a_tree_alone() {
+        let tree = mesh_only();
+        assert!(tree.accel.tree_bounds().is_some());
+        assert!(tree.accel.flat_packs().unwrap().is_empty());
         renders_the_scalar_loops_image(&tree);
     }
 
