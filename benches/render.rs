@@ -39,11 +39,12 @@ fn rays_bench(c: &mut Criterion, name: &str, scene: &Scene, rays: &[Ray]) {
         .count();
     let st = scene.accel.stats();
     eprintln!(
-        "{name}: {} triangles, hit fraction {:.3}, {} nodes, {} leaf packs, SAH cost {:.2}",
+        "{name}: {} triangles, hit fraction {:.3}, {} nodes, {} packs ({} in the flat list), SAH cost {:.2}",
         scene.triangle_count(),
         hits as f64 / rays.len() as f64,
         st.nodes,
         st.packs,
+        st.flat_packs,
         st.sah_cost
     );
     let mut g = c.benchmark_group(format!("rays/{name}"));

@@ -51,6 +51,9 @@ pub struct Hit {
     /// Barycentrics of the triangle's second and third vertex.
     pub b1: f32,
     pub b2: f32,
+    /// Where a triangle is in the packs: its first coordinate's word (see
+    /// [`Accel::pack_words`]); u32::MAX for an analytic primitive.
+    pub word: u32,
 }
 
 /// Where each primitive is: a triangle's pack lane (pack · 8 + lane) and its
@@ -133,33 +136,20 @@ impl Accel {
         }
     }
 
-    /// The tree's triangle packs as one slice of words (f32), and for every
-    /// primitive the word where its triangle's first coordinate is
-    /// (u32::MAX for an analytic primitive): coordinate `axis` of vertex
-    /// `v` is `LANES` · (3·v + axis) words further. For lanes of paths that
-    /// fetch their hits' vertices by gathers.
-    pub fn vertex_words(&self) -> (&[f32], Vec<u32>) {
-        const WORDS: usize = std::mem::size_of::<pack::TriPack>() / 4;
-        const _: () = assert!(std::mem::size_of::<pack::TriPack>() == 4 * (9 * LANES + LANES));
+    /// The packs as one slice of words (f32), which lanes of paths read
+    /// their hits' vertices and primitives from by gathers: from the word
+    /// `w` of a triangle's first coordinate ([`Hit::word`]), coordinate
+    /// `axis` of vertex `v` is `LANES` · (3·v + axis) words further, and its
+    /// primitive id (u32 bits) `LANES` · 9 words further.
+    pub fn pack_words(&self) -> &[f32] {
+        const _: () = assert!(std::mem::size_of::<pack::TriPack>() == 4 * PACK_WORDS);
         let packs: &[pack::TriPack] = self.bvh.as_ref().map_or(&[], |b| &b.packs);
         // SAFETY: a TriPack is nine f32x8 and eight u32, 320 bytes without
         // padding (checked above), so its memory is 80 initialized words,
         // read here as f32.
-        let words = unsafe {
-            std::slice::from_raw_parts(packs.as_ptr() as *const f32, packs.len() * WORDS)
-        };
-        let index = self
-            .slots
-            .iter()
-            .map(|s| match *s {
-                Slot::Tri { lane, .. } => {
-                    let l = lane as usize;
-                    ((l / LANES) * WORDS + l % LANES) as u32
-                }
-                _ => u32::MAX,
-            })
-            .collect();
-        (words, index)
+        unsafe {
+            std::slice::from_raw_parts(packs.as_ptr() as *const f32, packs.len() * PACK_WORDS)
+        }
     }
 
     /// The packs of the flat list, which every ray tests first, in order
@@ -209,6 +199,7 @@ impl Accel {
             prim: u32::MAX,
             b1: 0.0,
             b2: 0.0,
+            word: u32::MAX,
         };
         bvh.closest(ray, |leaf, t_max| {
             self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best)
@@ -229,6 +220,7 @@ impl Accel {
             prim: u32::MAX,
             b1: 0.0,
             b2: 0.0,
+            word: u32::MAX,
         };
         bvh.closest_in_tree(ray, ray.t_max, |leaf, t_max| {
             self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best)
@@ -265,6 +257,7 @@ impl Accel {
                                 prim: ids[l],
                                 b1: lanes.b1[l],
                                 b2: lanes.b2[l],
+                                word: word_of(pack, l),
                             };
                             found = Some(best.t);
                         }
@@ -281,6 +274,7 @@ impl Accel {
                                 prim: ids[l],
                                 b1,
                                 b2,
+                                word: word_of(pack, l),
                             };
                             found = Some(t);
                         }
@@ -296,6 +290,7 @@ impl Accel {
                     prim,
                     b1: 0.0,
                     b2: 0.0,
+                    word: u32::MAX,
                 };
                 Some(t)
             }
@@ -398,6 +393,7 @@ impl Accel {
             Some(b) => AccelStats {
                 nodes: b.nodes.len(),
                 packs: b.packs.len(),
+                flat_packs: b.flat_len(),
                 sah_cost: b.sah_cost(),
             },
         }
@@ -408,10 +404,24 @@ impl Accel {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct AccelStats {
     pub nodes: usize,
+    /// Triangle packs, the flat list's among them.
     pub packs: usize,
-    /// Σ over nodes and leaves of area / root area: the expected number of
-    /// node and leaf tests of a ray that crosses the scene at random.
+    /// The packs every ray tests first (see [`Accel::flat_packs`]).
+    pub flat_packs: usize,
+    /// The expected number of tests of a ray that crosses the scene's box
+    /// at random: every flat pack, then Σ over the tree's nodes and leaves
+    /// of their area over the box's.
     pub sah_cost: f64,
+}
+
+/// Words (f32 or u32) in a pack: nine coordinates and the id, a lane each.
+pub const PACK_WORDS: usize = 10 * LANES;
+
+/// The word of the first coordinate of lane `l` of pack `pack` (see
+/// [`Accel::pack_words`]).
+#[inline(always)]
+pub fn word_of(pack: usize, l: usize) -> u32 {
+    (pack * PACK_WORDS + l) as u32
 }
 
 /// The box grown by a few ulps of its coordinates: the slab test is not

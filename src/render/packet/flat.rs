@@ -22,7 +22,7 @@
 //! the pair is folded (its projections overlap) or seen edge-on; then the
 //! two triangles are tested one after the other instead.
 
-use crate::render::accel::{TriPack, LANES};
+use crate::render::accel::{word_of, TriPack, LANES};
 use crate::render::geometry::{gamma, Ray};
 use crate::render::shape::TriRay;
 use crate::render::simd::{Float, Mask, Simd, Uint, V3};
@@ -460,7 +460,9 @@ pub(super) struct Hits<S: Simd> {
     pub hit: S::M,
     /// The hit's distance (∞ where there is none).
     pub t: S::F,
-    pub prim: S::U,
+    /// The hit triangle's first word in the packs (see
+    /// `Accel::pack_words`).
+    pub word: S::U,
     pub b1: S::F,
     pub b2: S::F,
 }
@@ -471,39 +473,45 @@ pub(super) struct Hits<S: Simd> {
 pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active: S::M) -> Hits<S> {
     let r = Sheared::<S>::new(o, d);
     let mut best_t = S::F::splat(f32::INFINITY);
-    let mut prim = S::U::splat(u32::MAX);
+    // The best hit's word in the packs (see `Accel::pack_words`).
+    let mut word = S::U::splat(u32::MAX);
     // The best hit's edge functions: its barycentrics are v / det, w / det
     // (an edge hit's are stored with det = 1, exactly themselves).
     let (mut bv, mut bw, mut bdet) = (S::F::zero(), S::F::zero(), S::F::splat(1.0));
-    for ((pack, layout), verts) in list
+    for (k, ((pack, layout), verts)) in list
         .packs
         .iter()
         .zip(&list.layout)
         .zip(list.verts.chunks_exact(LANES))
+        .enumerate()
     {
         let mut edges = [0u32; LANES];
         let mut any_edge = 0u32;
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
-            let (x, id) = if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, best_t) {
+            let (x, at) = if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, best_t) {
                 edges[i] = (y.on_edge[0] & active).bits();
                 edges[j] = (y.on_edge[1] & active).bits();
-                let id = S::U::select(y.second, S::U::splat(pack.ids[j]), S::U::splat(pack.ids[i]));
+                let at = S::U::select(
+                    y.second,
+                    S::U::splat(word_of(k, j)),
+                    S::U::splat(word_of(k, i)),
+                );
                 l += 2;
-                (y.x, id)
+                (y.x, at)
             } else {
                 let x = test::<S>(&r, &verts[l], best_t);
                 edges[l] = (x.on_edge & active).bits();
-                let id = S::U::splat(pack.ids[l]);
+                let at = S::U::splat(word_of(k, l));
                 l += 1;
-                (x, id)
+                (x, at)
             };
             let hit = x.hit & active;
             // Unconditional: a branch on `hit` would be mispredicted for a
             // third of the triangles (measured: 5-8% slower).
             best_t = S::F::select(hit, x.t_scaled / x.det, best_t);
-            prim = S::U::select(hit, id, prim);
+            word = S::U::select(hit, at, word);
             bv = S::F::select(hit, x.v, bv);
             bw = S::F::select(hit, x.w, bw);
             bdet = S::F::select(hit, x.det, bdet);
@@ -515,11 +523,11 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
         // the pack's other hits, as `Accel::intersect` does.
         if any_edge != 0 {
             let mut lanes = [[0.0f32; 16]; 4];
-            let mut pr = [0u32; 16];
+            let mut at = [0u32; 16];
             for (v, out) in [best_t, bv, bw, bdet].into_iter().zip(lanes.iter_mut()) {
                 v.store(out);
             }
-            prim.store(&mut pr);
+            word.store(&mut at);
             let [t, v, w, det] = &mut lanes;
             let mut bits = any_edge;
             while bits != 0 {
@@ -531,7 +539,7 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
                         continue;
                     }
                     if let Some((th, b1, b2)) = tr.intersect(&triangle(pack, l), t[lane]) {
-                        (t[lane], pr[lane]) = (th, pack.ids[l]);
+                        (t[lane], at[lane]) = (th, word_of(k, l));
                         (v[lane], w[lane], det[lane]) = (b1, b2, 1.0);
                     }
                 }
@@ -540,15 +548,15 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
             bv = S::F::load(v);
             bw = S::F::load(w);
             bdet = S::F::load(det);
-            prim = S::U::load(&pr);
+            word = S::U::load(&at);
         }
     }
-    let hit = !prim.eq(S::U::splat(u32::MAX));
+    let hit = !word.eq(S::U::splat(u32::MAX));
     let (b1, b2) = (bv / bdet, bw / bdet);
     Hits {
         hit,
         t: best_t,
-        prim,
+        word,
         b1,
         b2,
     }

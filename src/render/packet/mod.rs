@@ -28,7 +28,7 @@
 mod flat;
 mod shadows;
 
-use super::accel::PrimRef;
+use super::accel::{PrimRef, LANES};
 use super::film::Accum;
 use super::geometry::gamma;
 use super::integrator::{Counters, Strategy};
@@ -51,10 +51,9 @@ const MIS: u8 = Strategy::Mis.id();
 /// The scene as the packet loop reads it: flat arrays it reads lane by lane
 /// (by [`Table`] where it can).
 pub(super) struct PacketScene<'a> {
-    /// The BVH's triangle packs as words, and the word of each primitive's
-    /// first coordinate (see `Accel::vertex_words`).
+    /// The accel's triangle packs as words (see `Accel::pack_words`): what
+    /// a hit's vertices and primitive are read from.
     words: &'a [f32],
-    prim_word: Vec<u32>,
     /// The mixed seed the lane sampler starts from: the scalar sampler's.
     sampler_seed: u64,
     /// The flat list (a small scene's every triangle, a larger one's
@@ -66,7 +65,7 @@ pub(super) struct PacketScene<'a> {
     /// by one.
     tree: Option<Bounds>,
     /// Each primitive's shape.
-    prim_shape: Table,
+    prim_shape: ShapeOf,
     /// Per shape: albedo (0 without material), whether it has a material
     /// (1) or ends the path (0), whether it is a light (1), its emitted
     /// radiance, and its light's probability and area (for the light's pdf
@@ -229,7 +228,7 @@ impl<'a> PacketScene<'a> {
             light_pmf.push(pmf);
             light_area.push(area);
         }
-        let (words, prim_word) = scene.accel.vertex_words();
+        let words = scene.accel.pack_words();
         let prim_shape: Vec<u32> = scene
             .accel
             .prims()
@@ -243,13 +242,12 @@ impl<'a> PacketScene<'a> {
         let f3 = |v: [Vec<f32>; 3]| v.map(f);
         Some(PacketScene {
             words,
-            prim_word,
             sampler_seed: lane_seed(settings),
             flat: Some(scene.accel.flat_packs()?)
                 .filter(|p| !p.is_empty())
                 .map(flat::FlatList::new),
             tree: scene.accel.tree_bounds().map(|(lo, hi)| Bounds { lo, hi }),
-            prim_shape: Table::new(prim_shape),
+            prim_shape: ShapeOf::new(prim_shape),
             albedo: f3(albedo),
             has_material: Table::new(has_material),
             is_light: Table::new(is_light),
@@ -317,7 +315,62 @@ fn round_away<S: Simd>(q: S::F, o: S::F) -> S::F {
     )
 }
 
-/// Vertex `v` of each lane's triangle, gathered from the tree's packs
+/// The shape of each primitive. The builder gives a shape's triangles
+/// together, so a scene of few shapes is a few runs of primitives: then a
+/// lane's shape is found by comparing its primitive with the runs' starts,
+/// not read from a table with an entry per primitive (a million of them
+/// for a large mesh, where that read misses the cache).
+enum ShapeOf {
+    /// The first primitive of every run but the first, and each run's shape.
+    Runs {
+        starts: Vec<u32>,
+        shapes: Table,
+    },
+    Table(Table),
+}
+
+impl ShapeOf {
+    fn new(prim_shape: Vec<u32>) -> Self {
+        let mut starts = Vec::new();
+        let mut shapes = prim_shape.first().map_or(vec![], |&s| vec![s]);
+        for (i, w) in prim_shape.windows(2).enumerate() {
+            if w[1] != w[0] {
+                starts.push(i as u32 + 1);
+                shapes.push(w[1]);
+            }
+        }
+        // A run's index must be a permute's (see `Table::get`).
+        if shapes.len() <= 8 {
+            ShapeOf::Runs {
+                starts,
+                shapes: Table::new(shapes),
+            }
+        } else {
+            ShapeOf::Table(Table::new(prim_shape))
+        }
+    }
+
+    /// The shape of each lane's primitive.
+    ///
+    /// # Safety
+    /// Every lane of `prim` must be a primitive of the scene.
+    #[inline(always)]
+    unsafe fn get<S: Simd>(&self, prim: S::U) -> S::U {
+        match self {
+            ShapeOf::Runs { starts, shapes } => {
+                let mut run = S::U::splat(0);
+                for &s in starts {
+                    run =
+                        run + S::U::select(prim.lt(S::U::splat(s)), S::U::splat(0), S::U::splat(1));
+                }
+                shapes.get::<S>(run)
+            }
+            ShapeOf::Table(t) => t.get::<S>(prim),
+        }
+    }
+}
+
+/// Vertex `v` of each lane's triangle, gathered from the accel's packs
 /// (`word`: the word of each lane's first coordinate).
 ///
 /// # Safety
@@ -472,7 +525,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
     // Per-lane scratch for the ray queries.
     let mut lane = [[0.0f32; 16]; 7];
     let (mut b1s, mut b2s) = ([0.0f32; 16], [0.0f32; 16]);
-    let mut prims = [0u32; 16];
+    let mut words = [0u32; 16];
     loop {
         // Lanes whose path ended take the next samples of the tile.
         let free = all & !p.active.bits();
@@ -538,10 +591,10 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
         // lane in the tree for the rays that enter its box before their
         // flat hit.
         c.rays += active.count_ones() as u64;
-        let (mut hit, mut prim, mut b1, mut b2, t) = match &ps.flat {
+        let (mut hit, mut word, mut b1, mut b2, t) = match &ps.flat {
             Some(list) => {
                 let h = flat::closest::<S>(list, p.o, p.d, p.active);
-                (h.hit, h.prim, h.b1, h.b2, h.t)
+                (h.hit, h.word, h.b1, h.b2, h.t)
             }
             None => (
                 S::M::splat(false),
@@ -562,7 +615,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
             {
                 v.store(out);
             }
-            prim.store(&mut prims);
+            word.store(&mut words);
             b1.store(&mut b1s);
             b2.store(&mut b2s);
             let mut hit_bits = hit.bits();
@@ -577,24 +630,24 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 };
                 if let Some(h) = scene.accel.intersect_tree(&ray) {
                     hit_bits |= 1 << l;
-                    prims[l] = h.prim;
+                    words[l] = h.word;
                     b1s[l] = h.b1;
                     b2s[l] = h.b2;
                 }
             }
             hit = S::M::from_bits(hit_bits);
-            prim = S::U::load(&prims);
+            word = S::U::load(&words);
             b1 = S::F::load(&b1s);
             b2 = S::F::load(&b2s);
         }
-        // Lanes that hit nothing read primitive 0 (masked out below).
-        let prim = S::U::select(hit, prim, usplat(0));
+        // Lanes that hit nothing read the first pack's first triangle
+        // (masked out below).
+        let word = S::U::select(hit, word, usplat(0));
 
-        // The hit points: vertices gathered from the tree's packs.
-        // SAFETY: `prim` is a primitive of the scene in every lane (0 where
-        // nothing was hit), and every primitive is a triangle whose nine
-        // words lie within the packs.
-        let word = unsafe { prim.gather(&ps.prim_word) };
+        // The hit points: vertices and primitive gathered from the packs,
+        // where the ray query just found them.
+        // SAFETY: `word` is a triangle's first word in every lane, and a
+        // pack's ten words per lane lie within `words`.
         let (p0, p1, p2) = unsafe {
             (
                 vertex::<S>(ps.words, word, 0),
@@ -602,6 +655,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 vertex::<S>(ps.words, word, 2),
             )
         };
+        let prim = unsafe { (word + usplat(9 * LANES as u32)).gather_f32(ps.words) }.to_bits();
         let b0 = splat(1.0) - b1 - b2;
         let pos = p0.scale(b0) + p1.scale(b1) + p2.scale(b2);
         let p_err =
