@@ -192,19 +192,7 @@ impl Accel {
     /// The closest hit along the ray, if any.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        let bvh = self.bvh.as_ref()?;
-        let tr = TriRay::new(ray);
-        let mut best = Hit {
-            t: ray.t_max,
-            prim: u32::MAX,
-            b1: 0.0,
-            b2: 0.0,
-            word: u32::MAX,
-        };
-        bvh.closest(ray, |leaf, t_max| {
-            self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best)
-        });
-        (best.prim != u32::MAX).then_some(best)
+        self.closest(ray, true)
     }
 
     /// [`Accel::intersect`] in the tree alone, past the flat list (see
@@ -213,6 +201,13 @@ impl Accel {
     /// two find exactly what `intersect` finds.
     #[inline]
     pub fn intersect_tree(&self, ray: &Ray) -> Option<Hit> {
+        self.closest(ray, false)
+    }
+
+    /// The closest hit, in the flat list and the tree or (`flat` false) in
+    /// the tree alone.
+    #[inline(always)]
+    fn closest(&self, ray: &Ray, flat: bool) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let tr = TriRay::new(ray);
         let mut best = Hit {
@@ -222,9 +217,12 @@ impl Accel {
             b2: 0.0,
             word: u32::MAX,
         };
-        bvh.closest_in_tree(ray, ray.t_max, |leaf, t_max| {
-            self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best)
-        });
+        let leaf = |leaf, t_max| self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best);
+        if flat {
+            bvh.closest(ray, leaf);
+        } else {
+            bvh.closest_in_tree(ray, ray.t_max, leaf);
+        }
         (best.prim != u32::MAX).then_some(best)
     }
 
