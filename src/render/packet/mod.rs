@@ -160,6 +160,8 @@ impl<'a> PacketScene<'a> {
                 .iter()
                 .any(|m| !m.is_plain() || !m.is_lambert())
             || scene.shapes.iter().any(|s| s.emission_texture.is_some())
+            // Lanes that hit nothing read the first triangle (masked out).
+            || scene.accel.pack_words().is_empty()
         {
             return None;
         }
@@ -1073,6 +1075,34 @@ mod tests {
                 "scale {s:e}, offset {t:e}"
             );
             renders_the_scalar_loops_image(&scene);
+        }
+    }
+
+    /// A scene without a triangle has nothing the lanes could read their
+    /// hits from: it renders with the scalar loop, black, whatever lanes
+    /// are asked for.
+    #[test]
+    fn a_scene_without_triangles_renders_with_the_scalar_loop() {
+        let mut scene: serde_json::Value =
+            serde_json::from_str(bundled("cornell-box").expect("bundled scene")).unwrap();
+        scene["shapes"] = serde_json::json!([]);
+        let scene = build(&scene.to_string());
+        let settings = Settings {
+            spp: Some(2),
+            resolution: Some([16, 16]),
+            ..Settings::default()
+        };
+        assert!(super::PacketScene::new(&scene, &settings).is_none());
+        for lanes in [Lanes::Auto, Lanes::Eight, Lanes::Sixteen] {
+            let kernel = super::super::tile::Kernel::new(&scene, &settings, lanes);
+            assert_eq!(kernel.lanes(), 1, "{lanes:?}");
+            let options = PassOptions {
+                lanes,
+                ..PassOptions::default()
+            };
+            let film = render(&scene, &settings, &options, &mut NoObserver).film;
+            assert_eq!(film.spp, 2);
+            assert!(film.pixels.iter().all(|a| a.sum == [0.0; 3]), "{lanes:?}");
         }
     }
 
