@@ -46,17 +46,30 @@ impl TriRay {
         }
     }
 
+    /// A vertex relative to the origin, sheared: (x, y). Each coordinate is
+    /// one fused multiply-add, in every test of a triangle (`TriPack::test`
+    /// and the packet loop's compute the same), so a vertex shared by two
+    /// triangles lands on the same point for both.
+    #[inline(always)]
+    pub(crate) fn shear(&self, a: Vec3) -> (f32, f32) {
+        let [kx, ky, kz] = self.k;
+        (
+            (-self.s.x).mul_add(a[kz], a[kx]),
+            (-self.s.y).mul_add(a[kz], a[ky]),
+        )
+    }
+
     /// Returns (t, b1, b2) for a hit with 0 < t < t_max, barycentrics of p1
     /// and p2.
     #[inline(always)]
     pub fn intersect(&self, p: &[Vec3; 3], t_max: f32) -> Option<(f32, f32, f32)> {
-        let [kx, ky, kz] = self.k;
+        let kz = self.k[2];
         let a = p[0] - self.o;
         let b = p[1] - self.o;
         let c = p[2] - self.o;
-        let (ax, ay) = (a[kx] - self.s.x * a[kz], a[ky] - self.s.y * a[kz]);
-        let (bx, by) = (b[kx] - self.s.x * b[kz], b[ky] - self.s.y * b[kz]);
-        let (cx, cy) = (c[kx] - self.s.x * c[kz], c[ky] - self.s.y * c[kz]);
+        let (ax, ay) = self.shear(a);
+        let (bx, by) = self.shear(b);
+        let (cx, cy) = self.shear(c);
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
         let mut w = bx * ay - by * ax;
@@ -231,27 +244,31 @@ mod tests {
 
     #[test]
     fn watertight_at_shared_edges_and_vertices() {
-        // Two triangles sharing the diagonal of the unit square; rays aimed
-        // exactly at the diagonal and at the shared vertices hit one of them.
-        let a = [
+        // The unit square as a fan of four triangles around its centre: rays
+        // aimed exactly at the centre (a vertex all four share) and at
+        // points of the shared edges from it to the corners must hit one of
+        // them. (A ray aimed at the square's outer boundary may graze past
+        // it by a rounding: no other triangle is there to catch it.)
+        let c = Vec3::new(0.5, 0.5, 0.0);
+        let p = [
             Vec3::new(0.0, 0.0, 0.0),
             Vec3::new(1.0, 0.0, 0.0),
             Vec3::new(1.0, 1.0, 0.0),
-        ];
-        let b = [
-            Vec3::new(0.0, 0.0, 0.0),
-            Vec3::new(1.0, 1.0, 0.0),
             Vec3::new(0.0, 1.0, 0.0),
         ];
+        let fan: Vec<[Vec3; 3]> = (0..4).map(|i| [c, p[i], p[(i + 1) % 4]]).collect();
         let mut rng = crate::render::sampler::Pcg::new(3);
-        for i in 0..10_000 {
-            let s = if i < 2 { i as f32 } else { rng.next_f32() };
-            let target = Vec3::new(s, s, 0.0);
+        for i in 0..20_000 {
+            let target = if i < 100 {
+                c
+            } else {
+                let s = rng.next_f32() * 0.99;
+                c + s * (p[i % 4] - c)
+            };
             let o = Vec3::new(rng.next_f32() * 4.0 - 2.0, rng.next_f32() * 4.0 - 2.0, 3.0);
             let ray = Ray::new(o, target - o);
             let tr = TriRay::new(&ray);
-            let hit = tr.intersect(&a, f32::INFINITY).is_some()
-                || tr.intersect(&b, f32::INFINITY).is_some();
+            let hit = fan.iter().any(|t| tr.intersect(t, f32::INFINITY).is_some());
             assert!(hit, "ray through {target:?} from {o:?} slipped through");
         }
     }

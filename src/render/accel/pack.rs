@@ -78,7 +78,7 @@ impl TriPack {
         );
         let rel = |v: &[f32x8; 3]| {
             let (x, y, z) = (v[kx] - ox, v[ky] - oy, v[kz] - oz);
-            (x - sx * z, y - sy * z, sz * z)
+            (sub_mul(x, sx, z), sub_mul(y, sy, z), sz * z)
         };
         let (ax, ay, az) = rel(&self.v[0]);
         let (bx, by, bz) = rel(&self.v[1]);
@@ -127,5 +127,21 @@ impl TriPack {
             out.b2 = (w / det).to_array();
         }
         out
+    }
+}
+
+/// `c − a·b` rounded once, as `TriRay::shear` computes it.
+#[inline(always)]
+fn sub_mul(c: f32x8, a: f32x8, b: f32x8) -> f32x8 {
+    #[cfg(all(target_feature = "avx", target_feature = "fma"))]
+    {
+        a.mul_neg_add(b, c)
+    }
+    #[cfg(not(all(target_feature = "avx", target_feature = "fma")))]
+    {
+        let (a, b, c) = (a.to_array(), b.to_array(), c.to_array());
+        f32x8::from(std::array::from_fn::<f32, 8, _>(|i| {
+            (-a[i]).mul_add(b[i], c[i])
+        }))
     }
 }

@@ -12,6 +12,13 @@
 //! by the scalar test in f64 after the pack, as the scalar query does. So a
 //! lane finds exactly the hit the scalar query finds.
 //!
+//! One step is taken out of the common case: the bound on a hit's error in
+//! t, which keeps a ray from finding the surface it left. It costs a third
+//! of a pair's test, and it decides only hits within rounding of the
+//! origin. So each ray gets one bound over the whole list's box
+//! (`Sheared::bound`), and a triangle's own is computed only for the lanes
+//! whose hit is below that: the same lanes pass as with the triangle's own.
+//!
 //! Two triangles (a, b, c), (a, c, d) side by side in a pack (a quad, a
 //! cube's face, a fan) are tested as one pair: four vertices go into the
 //! sheared frame instead of six, the shared edge's function is computed
@@ -36,6 +43,10 @@ pub(super) struct FlatList<'a> {
     layout: Vec<Layout>,
     /// Each lane's vertices, (x, y, z, 0) each: pack · 8 + lane.
     verts: Vec<[[f32; 4]; 3]>,
+    /// The box around every vertex, (x, y, z, 0): what bounds the error of
+    /// every triangle's t for a ray (`Sheared::bound`).
+    lo: [f32; 4],
+    hi: [f32; 4],
 }
 
 /// How one pack is walked.
@@ -99,14 +110,22 @@ impl<'a> FlatList<'a> {
                 }
             })
             .collect();
-        let verts = packs
+        let verts: Vec<[[f32; 4]; 3]> = packs
             .iter()
             .flat_map(|pack| (0..LANES).map(|l| pack.triangle(l).map(|p| p.extend(0.0).to_array())))
             .collect();
+        let (mut lo, mut hi) = ([0.0f32; 4], [0.0f32; 4]);
+        for axis in 0..3 {
+            let mut c = verts.iter().flatten().map(|p| p[axis]);
+            let first = c.next().unwrap_or(0.0);
+            (lo[axis], hi[axis]) = c.fold((first, first), |(l, h), x| (l.min(x), h.max(x)));
+        }
         FlatList {
             packs,
             layout,
             verts,
+            lo,
+            hi,
         }
     }
 
@@ -132,6 +151,9 @@ struct Sheared<S: Simd> {
     o: [S::F; 3],
     /// Shear (x, y) and scale (z).
     s: V3<S::F>,
+    /// A bound on `delta_t_det` of every triangle of the list: a hit's t
+    /// above it needs no error bound of its own (see `hit_t`).
+    bound: S::F,
 }
 
 /// `v`'s coordinate on the axis a mask pair names, per lane.
@@ -151,9 +173,10 @@ fn axis<S: Simd>(is0: S::M, is1: S::M) -> S::U {
 }
 
 impl<S: Simd> Sheared<S> {
-    /// `TriRay::new` for every lane.
+    /// `TriRay::new` for every lane, and the bound on `delta_t_det` for
+    /// `list`'s triangles.
     #[inline(always)]
-    fn new(o: V3<S::F>, d: V3<S::F>) -> Self {
+    fn new(list: &FlatList, o: V3<S::F>, d: V3<S::F>) -> Self {
         let a = d.abs();
         let x_gt_y = a.x.gt(a.y);
         let kz0 = x_gt_y & a.x.gt(a.z);
@@ -177,19 +200,19 @@ impl<S: Simd> Sheared<S> {
         ];
         let dx = pick::<S>(d, is0[0], is1[0]);
         let dy = pick::<S>(d, is0[1], is1[1]);
-        Sheared {
-            k: [
-                axis::<S>(is0[0], is1[0]),
-                axis::<S>(is0[1], is1[1]),
-                axis::<S>(is0[2], is1[2]),
-            ],
-            o: [
-                pick::<S>(o, is0[0], is1[0]),
-                pick::<S>(o, is0[1], is1[1]),
-                pick::<S>(o, is0[2], is1[2]),
-            ],
-            s: V3::new(dx / dz, dy / dz, S::F::splat(1.0) / dz),
-        }
+        let k = [
+            axis::<S>(is0[0], is1[0]),
+            axis::<S>(is0[1], is1[1]),
+            axis::<S>(is0[2], is1[2]),
+        ];
+        let o = [
+            pick::<S>(o, is0[0], is1[0]),
+            pick::<S>(o, is0[1], is1[1]),
+            pick::<S>(o, is0[2], is1[2]),
+        ];
+        let s = V3::new(dx / dz, dy / dz, S::F::splat(1.0) / dz);
+        let bound = bound::<S>(list, &k, &o, s);
+        Sheared { k, o, s, bound }
     }
 
     /// A vertex (x, y, z, unused) relative to each lane's origin, sheared:
@@ -199,8 +222,40 @@ impl<S: Simd> Sheared<S> {
         let ax = S::F::pick4(p, self.k[0]) - self.o[0];
         let ay = S::F::pick4(p, self.k[1]) - self.o[1];
         let az = S::F::pick4(p, self.k[2]) - self.o[2];
-        (ax - self.s.x * az, ay - self.s.y * az, self.s.z * az)
+        (
+            ax.sub_mul(self.s.x, az),
+            ay.sub_mul(self.s.y, az),
+            self.s.z * az,
+        )
     }
+}
+
+/// An upper bound on `delta_t_det` of every triangle within the box of
+/// `list`, for each lane's ray (sheared axes `k`, origin `o`, shear `s`).
+///
+/// A vertex p of the box has |p − o| ≤ the larger of |lo − o| and |hi − o|
+/// per axis (a rounded difference is monotone in p), so its sheared x, y
+/// and z are at most those magnitudes sheared the same way, with the
+/// shear's magnitude, and an edge function at most twice x·y. The bound
+/// adds and multiplies nonnegative numbers only, and rounding is monotone,
+/// so it is at least `delta_t_det` of any triangle's largest coordinates
+/// but for a few roundings of its inputs, which the factor 2 covers many
+/// times over. Far from the box's scale (an overflow to ∞, a NaN in a lane
+/// that holds no ray) it bounds nothing and the test computes each
+/// triangle's own.
+#[inline(always)]
+fn bound<S: Simd>(list: &FlatList, k: &[S::U; 3], o: &[S::F; 3], s: V3<S::F>) -> S::F {
+    let mut r = [S::F::zero(); 3];
+    for (i, r) in r.iter_mut().enumerate() {
+        let lo = S::F::pick4(&list.lo, k[i]) - o[i];
+        let hi = S::F::pick4(&list.hi, k[i]) - o[i];
+        *r = lo.abs().max(hi.abs());
+    }
+    let rx = r[0] + s.x.abs() * r[2];
+    let ry = r[1] + s.y.abs() * r[2];
+    let rz = s.z.abs() * r[2];
+    let re = rx * ry + ry * rx;
+    S::F::splat(2.0) * delta_t_det::<S>(rx, ry, rz, re)
 }
 
 /// What one triangle's test gave every lane.
@@ -244,41 +299,64 @@ fn test<S: Simd>(r: &Sheared<S>, tri: &[[f32; 4]; 3], t_max: S::F) -> Tested<S> 
     if inside.none() {
         return out;
     }
-    let max = [
-        ax.abs().max(bx.abs()).max(cx.abs()),
-        ay.abs().max(by.abs()).max(cy.abs()),
-        az.abs().max(bz.abs()).max(cz.abs()),
-    ];
     out.hit = inside;
-    hit_t::<S>(out, [u, v, w], [az, bz, cz], max, t_max)
+    let (mut out, unsure) = hit_t::<S>(r, out, [u, v, w], [az, bz, cz], t_max);
+    if unsure.any() {
+        let max = [
+            ax.abs().max(bx.abs()).max(cx.abs()),
+            ay.abs().max(by.abs()).max(cy.abs()),
+            az.abs().max(bz.abs()).max(cz.abs()),
+        ];
+        settle::<S>(&mut out, unsure, [u, v, w], max);
+    }
+    out
 }
 
 /// The rest of a triangle's test for the lanes `x.hit` is inside, given
-/// its edge functions `e`, its vertices' sheared z and the largest
-/// magnitudes of its sheared coordinates: t times det, its error bound,
-/// and which lanes hit with `dt < t < t_max`.
+/// its edge functions `e` and its vertices' sheared z: t times det, and
+/// which lanes hit with `dt < t < t_max`, where dt is t's error bound.
+///
+/// A lane whose t·|det| is above the ray's bound on every triangle's
+/// dt·|det| (`Sheared::bound`) passes without its own; the lanes returned
+/// as unsure are below it and wait for `settle` with their triangle's
+/// bound (a t within rounding of the ray's origin: rare).
 #[inline(always)]
 fn hit_t<S: Simd>(
+    r: &Sheared<S>,
     mut x: Tested<S>,
     e: [S::F; 3],
     z: [S::F; 3],
-    max: [S::F; 3],
     t_max: S::F,
-) -> Tested<S> {
+) -> (Tested<S>, S::M) {
     let det = e[0] + e[1] + e[2];
     let t_scaled = e[0] * z[0] + e[1] * z[1] + e[2] * z[2];
+    let det_abs = det.abs();
+    let t_det = S::F::from_bits(t_scaled.to_bits() ^ (det.to_bits() ^ det_abs.to_bits()));
+    let before = x.hit & t_det.lt(t_max * det_abs);
+    let clear = t_det.gt(r.bound);
+    x.hit = before & clear;
+    x.t_scaled = t_scaled;
+    x.det = det;
+    // t·|det| ≤ 0 fails any bound (a line that crosses the triangle
+    // behind the origin: most of those a ray's line crosses).
+    let unsure = before.and_not(clear) & t_det.gt(S::F::zero());
+    (x, unsure)
+}
+
+/// The lanes `unsure` of `hit_t`, decided by their triangle's own error
+/// bound from its edge functions `e` and the largest magnitudes of its
+/// sheared coordinates: `TriPack::test`'s `dt < t`.
+#[inline(always)]
+fn settle<S: Simd>(x: &mut Tested<S>, unsure: S::M, e: [S::F; 3], max: [S::F; 3]) {
     let dt_det = delta_t_det::<S>(
         max[0],
         max[1],
         max[2],
         e[0].abs().max(e[1].abs()).max(e[2].abs()),
     );
-    let det_abs = det.abs();
-    let t_det = S::F::from_bits(t_scaled.to_bits() ^ (det.to_bits() ^ det_abs.to_bits()));
-    x.hit = x.hit & t_det.gt(dt_det) & t_det.lt(t_max * det_abs);
-    x.t_scaled = t_scaled;
-    x.det = det;
-    x
+    let det_abs = x.det.abs();
+    let t_det = S::F::from_bits(x.t_scaled.to_bits() ^ (x.det.to_bits() ^ det_abs.to_bits()));
+    x.hit = x.hit | (unsure & t_det.gt(dt_det));
 }
 
 /// What a pair's test gave every lane: the test of the triangle each lane
@@ -365,11 +443,6 @@ fn test_pair<S: Simd>(
     let e2 = S::F::select(sel, w2, w1);
     let z1 = S::F::select(sel, cz, bz);
     let z2 = S::F::select(sel, dz, cz);
-    let max = [
-        max_of::<S>(sel, ax, bx, cx, dx),
-        max_of::<S>(sel, ay, by, cy, dy),
-        max_of::<S>(sel, az, bz, cz, dz),
-    ];
     let x = Tested {
         hit: inside1 | inside2,
         on_edge: S::M::splat(false),
@@ -378,7 +451,16 @@ fn test_pair<S: Simd>(
         w: e2,
         det: zero,
     };
-    out.x = hit_t::<S>(x, [e0, e1, e2], [az, z1, z2], max, t_max);
+    let (x, unsure) = hit_t::<S>(r, x, [e0, e1, e2], [az, z1, z2], t_max);
+    out.x = x;
+    if unsure.any() {
+        let max = [
+            max_of::<S>(sel, ax, bx, cx, dx),
+            max_of::<S>(sel, ay, by, cy, dy),
+            max_of::<S>(sel, az, bz, cz, dz),
+        ];
+        settle::<S>(&mut out.x, unsure, [e0, e1, e2], max);
+    }
     out
 }
 
@@ -471,7 +553,7 @@ pub(super) struct Hits<S: Simd> {
 /// `Accel::intersect` of a flat list, lanes at once.
 #[inline(always)]
 pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active: S::M) -> Hits<S> {
-    let r = Sheared::<S>::new(o, d);
+    let r = Sheared::<S>::new(list, o, d);
     let mut best_t = S::F::splat(f32::INFINITY);
     // The best hit's word in the packs (see `Accel::pack_words`).
     let mut word = S::U::splat(u32::MAX);
@@ -573,7 +655,7 @@ pub(super) fn occluded<S: Simd>(
     skip: S::U,
     active: S::M,
 ) -> S::M {
-    let r = Sheared::<S>::new(o, d);
+    let r = Sheared::<S>::new(list, o, d);
     let one = S::F::splat(1.0);
     let mut blocked = S::M::splat(false);
     for ((pack, layout), verts) in list
@@ -626,4 +708,77 @@ pub(super) fn occluded<S: Simd>(
         blocked = blocked | S::M::from_bits(extra);
     }
     blocked
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::sampler::Pcg;
+    use crate::render::simd::scalar::{Scalar, F1};
+
+    /// The ray's bound is at least every triangle's own error bound, at
+    /// every scale and far from the origin, for rays from inside the box
+    /// and from far outside it: a hit it lets through without its
+    /// triangle's bound is one that bound lets through too.
+    #[test]
+    fn the_rays_bound_is_above_every_triangles_own() {
+        let mut rng = Pcg::new(11);
+        let mut checked = 0;
+        for (scale, offset) in [
+            (1.0f32, 0.0f32),
+            (1e-4, 0.0),
+            (1e5, 0.0),
+            (1.0, 1e5),
+            (1e-3, -3e4),
+        ] {
+            let point = |rng: &mut Pcg, spread: f32| {
+                Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 * spread
+                    - Vec3::splat(spread)
+            };
+            let tris: Vec<[Vec3; 3]> = (0..24)
+                .map(|_| [0; 3].map(|_| point(&mut rng, scale) + Vec3::splat(offset)))
+                .collect();
+            let ids: Vec<u32> = (0..24).collect();
+            let packs: Vec<TriPack> = tris
+                .chunks(LANES)
+                .zip(ids.chunks(LANES))
+                .map(|(t, i)| TriPack::new(t, i))
+                .collect();
+            let list = FlatList::new(&packs);
+            for i in 0..2000 {
+                // From inside the box, from a vertex, and from far away.
+                let o = match i % 3 {
+                    0 => point(&mut rng, scale) + Vec3::splat(offset),
+                    1 => tris[i % tris.len()][i % 3],
+                    _ => point(&mut rng, 50.0 * scale) + Vec3::splat(offset),
+                };
+                let d = point(&mut rng, 1.0).normalize_or(Vec3::X);
+                let v = |a: Vec3| V3::new(F1(a.x), F1(a.y), F1(a.z));
+                let r = Sheared::<Scalar>::new(&list, v(o), v(d));
+                for tri in list.verts.iter() {
+                    let (ax, ay, az) = r.rel(&tri[0]);
+                    let (bx, by, bz) = r.rel(&tri[1]);
+                    let (cx, cy, cz) = r.rel(&tri[2]);
+                    let u = cx * by - cy * bx;
+                    let v = ax * cy - ay * cx;
+                    let w = bx * ay - by * ax;
+                    let m = |a: F1, b: F1, c: F1| a.abs().max(b.abs()).max(c.abs());
+                    let own = delta_t_det::<Scalar>(
+                        m(ax, bx, cx),
+                        m(ay, by, cy),
+                        m(az, bz, cz),
+                        m(u, v, w),
+                    );
+                    assert!(
+                        r.bound.0 >= own.0,
+                        "bound {} below {} (scale {scale}, offset {offset})",
+                        r.bound.0,
+                        own.0
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 5 * 2000 * 24);
+    }
 }

@@ -140,6 +140,10 @@ impl Float for F8 {
         unsafe { F8(_mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0)) }
     }
     #[inline(always)]
+    fn sub_mul(self, a: Self, b: Self) -> Self {
+        unsafe { F8(_mm256_fnmadd_ps(a.0, b.0, self.0)) }
+    }
+    #[inline(always)]
     fn min(self, o: Self) -> Self {
         unsafe { F8(_mm256_min_ps(self.0, o.0)) }
     }

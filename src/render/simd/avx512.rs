@@ -133,6 +133,10 @@ impl Float for F16 {
         unsafe { F16(_mm512_abs_ps(self.0)) }
     }
     #[inline(always)]
+    fn sub_mul(self, a: Self, b: Self) -> Self {
+        unsafe { F16(_mm512_fnmadd_ps(a.0, b.0, self.0)) }
+    }
+    #[inline(always)]
     fn min(self, o: Self) -> Self {
         unsafe { F16(_mm512_min_ps(self.0, o.0)) }
     }

@@ -66,6 +66,8 @@ pub trait Float:
     fn lane(self, i: usize) -> f32;
     fn sqrt(self) -> Self;
     fn abs(self) -> Self;
+    /// `self − a·b` rounded once (a fused negated multiply-add).
+    fn sub_mul(self, a: Self, b: Self) -> Self;
     /// The smaller of each pair (no NaN ordering: never given NaN).
     fn min(self, o: Self) -> Self;
     fn max(self, o: Self) -> Self;

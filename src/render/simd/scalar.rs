@@ -112,6 +112,10 @@ impl Float for F1 {
     fn abs(self) -> Self {
         F1(self.0.abs())
     }
+    #[inline(always)]
+    fn sub_mul(self, a: Self, b: Self) -> Self {
+        F1((-a.0).mul_add(b.0, self.0))
+    }
     // As vminps/vmaxps: the second operand when the first is not smaller
     // (larger), so the lanes agree exactly, NaN or not.
     #[inline(always)]
