@@ -15,6 +15,7 @@ use crate::render::scene::{Scene, Shape, TriInfo};
 use crate::render::shape::{Disk, Sphere};
 use crate::render::texture::Texture;
 use glam::{Affine3A, DMat3, DMat4, DVec3, Vec2, Vec3, Vec4};
+use std::ops::Range;
 use std::sync::Arc;
 
 /// Limits on what a scene may ask for, and where its files may be.
@@ -85,24 +86,25 @@ impl Builder {
         self.hi = self.hi.max(p);
     }
 
-    /// Adds triangles (world space, f64) of shape `shape`; returns the
-    /// non-degenerate ones with their primitive index, for light sampling. `facing`, when given, is the
-    /// normal each triangle's winding must agree with; the index triples
-    /// point into `normals` and `uvs`.
+    /// Adds triangles (world space, f64) of shape `shape` as primitives,
+    /// after the last, dropping degenerate ones (see [`Builder::emitter`]
+    /// for a shape's light). `facing`, when given, is the normal each
+    /// triangle's winding must agree with; the index triples point into
+    /// `normals` and `uvs`.
     fn add_triangles(
         &mut self,
         shape: u32,
         tris: impl Iterator<Item = ([DVec3; 3], Option<DVec3>, Option<[u32; 3]>)>,
-    ) -> Vec<([Vec3; 3], u32)> {
+    ) {
         self.add_triangles_uv(shape, tris.map(|(p, f, n)| (p, f, n, None)))
     }
 
-    fn add_triangles_uv(
-        &mut self,
-        shape: u32,
-        tris: impl Iterator<Item = Tri>,
-    ) -> Vec<([Vec3; 3], u32)> {
-        let mut kept = Vec::new();
+    fn add_triangles_uv(&mut self, shape: u32, tris: impl Iterator<Item = Tri>) {
+        // Grown once for a whole mesh: a million triangles grown by doubling
+        // would be copied about twice over and touch twice the pages.
+        let n = tris.size_hint().0;
+        self.prims.reserve(n);
+        self.tris.reserve(n);
         for (mut p, facing, mut normals, mut uvs) in tris {
             let n = (p[1] - p[0]).cross(p[2] - p[0]);
             if let Some(f) = facing {
@@ -132,9 +134,37 @@ impl Builder {
                 uvs,
             });
             self.prims.push(Prim::Tri { p: pf, tri });
-            kept.push((pf, self.prims.len() as u32 - 1));
         }
-        kept
+    }
+
+    /// The emitter of the triangles among primitives `prims` (a shape's),
+    /// or None when the shape does not emit or they have no area. Nothing
+    /// is computed for a shape that does not emit: most of a large scene's
+    /// triangles.
+    fn emitter(&self, prims: Range<usize>, emission: Vec3) -> Option<Emitter> {
+        if emission == Vec3::ZERO {
+            return None;
+        }
+        let (tris, prims): (Vec<[Vec3; 3]>, Vec<u32>) = prims
+            .filter_map(|i| match self.prims[i] {
+                Prim::Tri { p, .. } => Some((p, i as u32)),
+                _ => None,
+            })
+            .unzip();
+        let area: f64 = tris
+            .iter()
+            .map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length() as f64)
+            .sum();
+        let normals = tris
+            .iter()
+            .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())
+            .collect();
+        (area > 0.0).then_some(Emitter::Triangles {
+            tris,
+            normals,
+            area: area as f32,
+            prims,
+        })
     }
 
     /// Adds a shape, an area light when it emits and has area.
@@ -213,7 +243,7 @@ impl Builder {
             };
             let want_tangents = own && gm.normal_texture.is_some() && sets > 0;
             let shape = self.shapes.len() as u32;
-            let mut kept = Vec::new();
+            let first = self.prims.len();
             for mesh in meshes {
                 let nbase = self.normals.len() as u32;
                 if let Some(n) = &mesh.normals {
@@ -237,7 +267,7 @@ impl Builder {
                 }
                 let has_n = mesh.normals.is_some();
                 let pos = &mesh.positions;
-                kept.extend(self.add_triangles_uv(
+                self.add_triangles_uv(
                     shape,
                     mesh.triangles.iter().map(|t| {
                         (
@@ -247,7 +277,7 @@ impl Builder {
                             has_uv.then(|| t.map(|i| ubase + i * stride)),
                         )
                     }),
-                ));
+                );
             }
             let le = emission.unwrap_or(Vec3::from(gm.emission));
             // The mean the texture and the coverage multiply the emission
@@ -266,7 +296,8 @@ impl Builder {
             sh.emission_texture = emission_texture;
             sh.uv_sets = sets;
             sh.tangents = want_tangents;
-            self.push_shape_varying(sh, mean, emitter_from_triangles(kept));
+            let emitter = self.emitter(first..self.prims.len(), le);
+            self.push_shape_varying(sh, mean, emitter);
         }
     }
 }
@@ -283,26 +314,6 @@ type Tri = (
 /// Normal matrix: the inverse transpose of the linear part.
 fn normal_matrix(m: &DMat4) -> DMat3 {
     DMat3::from_mat4(*m).inverse().transpose()
-}
-
-/// The emitter of the kept triangles of a shape (with their accel
-/// primitives), or None when they have no area.
-fn emitter_from_triangles(kept: Vec<([Vec3; 3], u32)>) -> Option<Emitter> {
-    let (tris, prims): (Vec<[Vec3; 3]>, Vec<u32>) = kept.into_iter().unzip();
-    let acc: f64 = tris
-        .iter()
-        .map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length() as f64)
-        .sum();
-    let normals = tris
-        .iter()
-        .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero())
-        .collect();
-    (acc > 0.0).then_some(Emitter::Triangles {
-        tris,
-        normals,
-        area: acc as f32,
-        prims,
-    })
 }
 
 /// The number of triangles the scene will be built from (before degenerate
@@ -531,7 +542,8 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                 let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
                     .map(|(x, y)| m.transform_point3(DVec3::new(x, y, 0.0)));
                 let f = nm * DVec3::Z;
-                let kept = b.add_triangles(
+                let first = b.prims.len();
+                b.add_triangles(
                     shape,
                     [
                         ([c[0], c[1], c[2]], Some(f), None),
@@ -539,7 +551,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                     ]
                     .into_iter(),
                 );
-                emitter_from_triangles(kept)
+                b.emitter(first..b.prims.len(), emission)
             }
             ShapeDesc::Cube(_) => {
                 let mut tris = Vec::with_capacity(12);
@@ -558,8 +570,9 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                         tris.push(([c[0], c[2], c[3]], Some(f), None));
                     }
                 }
-                let kept = b.add_triangles(shape, tris.into_iter());
-                emitter_from_triangles(kept)
+                let first = b.prims.len();
+                b.add_triangles(shape, tris.into_iter());
+                b.emitter(first..b.prims.len(), emission)
             }
             ShapeDesc::Mesh(mesh) => {
                 let base = b.normals.len() as u32;
@@ -576,7 +589,8 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                     .map(|p| m.transform_point3(DVec3::from_array(*p)))
                     .collect();
                 let has_normals = mesh.normals.is_some();
-                let kept = b.add_triangles(
+                let first = b.prims.len();
+                b.add_triangles(
                     shape,
                     mesh.indices.iter().map(|t| {
                         let ix = has_normals.then(|| [base + t[0], base + t[1], base + t[2]]);
@@ -587,7 +601,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                         )
                     }),
                 );
-                emitter_from_triangles(kept)
+                b.emitter(first..b.prims.len(), emission)
             }
             ShapeDesc::Sphere(s) => {
                 let c = DVec3::from_array(s.center);
