@@ -238,7 +238,7 @@ impl Bvh {
             ..obvhs::BvhBuildParams::fast_build()
         };
         let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
-        let counts = subtree_counts(&bvh2);
+        let counts = subtree_counts(&bvh2, prims);
         self.nodes.reserve(prims.len() / 16 + 1);
         self.packs.reserve(prims.len() / 6 + 1);
         let c = Collapse {
@@ -339,12 +339,12 @@ fn flat_share(prims: &[BuildPrim]) -> Vec<u32> {
     ids
 }
 
-/// The binary tree being collapsed, with the primitive count of every
-/// subtree.
+/// The binary tree being collapsed, with the primitive counts of every
+/// subtree: all, and analytic.
 struct Collapse<'a> {
     b2: &'a Bvh2,
     prims: &'a [BuildPrim],
-    counts: &'a [u32],
+    counts: &'a [[u32; 2]],
 }
 
 impl Collapse<'_> {
@@ -360,7 +360,7 @@ impl Collapse<'_> {
     /// Whether binary node `k` is a leaf of the wide tree: few enough
     /// primitives for two packs and its analytic slots.
     fn is_leaf(&self, k: usize) -> bool {
-        self.counts[k] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
+        self.counts[k][0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
     }
 
     /// The primitives under binary node `k`.
@@ -379,13 +379,8 @@ impl Collapse<'_> {
     /// The slots leaf `k` takes: one for its triangles, one per analytic
     /// primitive.
     fn leaf_slots(&self, k: usize) -> usize {
-        let mut ids = Vec::new();
-        self.prims_under(k, &mut ids);
-        let analytic = ids
-            .iter()
-            .filter(|&&p| self.prims[p as usize].tri.is_none())
-            .count();
-        analytic + (analytic < ids.len()) as usize
+        let [all, analytic] = self.counts[k].map(|c| c as usize);
+        analytic + (analytic < all) as usize
     }
 
     /// Makes a wide node from binary node `n2`; returns its index.
@@ -505,34 +500,55 @@ impl Collapse<'_> {
     }
 }
 
-/// The primitive count under every node of a binary tree.
-fn subtree_counts(b2: &Bvh2) -> Vec<u32> {
-    let mut counts = vec![0u32; b2.nodes.len()];
+/// The primitive counts under every node of a binary tree: all, and
+/// analytic ones.
+fn subtree_counts(b2: &Bvh2, prims: &[BuildPrim]) -> Vec<[u32; 2]> {
+    let mut counts = vec![[0u32; 2]; b2.nodes.len()];
+    // (A mesh has no analytic primitive: then none is looked up, a read
+    // per primitive in the tree's order, far apart in memory.)
+    let any_analytic = prims.iter().any(|p| p.tri.is_none());
+    let leaf = |n: &obvhs::bvh2::node::Bvh2Node| {
+        let first = n.first_index as usize;
+        let ids = &b2.primitive_indices[first..first + n.prim_count as usize];
+        let analytic = match any_analytic {
+            true => ids
+                .iter()
+                .filter(|&&p| prims[p as usize].tri.is_none())
+                .count(),
+            false => 0,
+        };
+        [n.prim_count, analytic as u32]
+    };
+    let sum = |a: [u32; 2], b: [u32; 2]| [a[0] + b[0], a[1] + b[1]];
     // Children come after their parent in obvhs's node order, so one pass
     // from the back sees every child before its parent.
     if b2.children_are_ordered_after_parents {
         for k in (0..b2.nodes.len()).rev() {
             let n = &b2.nodes[k];
             counts[k] = if n.is_leaf() {
-                n.prim_count
+                leaf(n)
             } else {
-                counts[n.first_index as usize] + counts[n.first_index as usize + 1]
+                let f = n.first_index as usize;
+                sum(counts[f], counts[f + 1])
             };
         }
     } else {
-        fn visit(b2: &Bvh2, k: usize, counts: &mut [u32]) -> u32 {
+        // Depth first with a stack of (node, children done).
+        let mut stack = Vec::new();
+        if !b2.nodes.is_empty() {
+            stack.push((0usize, false));
+        }
+        while let Some((k, done)) = stack.pop() {
             let n = &b2.nodes[k];
-            let c = if n.is_leaf() {
-                n.prim_count
+            if n.is_leaf() {
+                counts[k] = leaf(n);
+            } else if done {
+                let f = n.first_index as usize;
+                counts[k] = sum(counts[f], counts[f + 1]);
             } else {
                 let f = n.first_index as usize;
-                visit(b2, f, counts) + visit(b2, f + 1, counts)
-            };
-            counts[k] = c;
-            c
-        }
-        if !b2.nodes.is_empty() {
-            visit(b2, 0, &mut counts);
+                stack.extend([(k, true), (f, false), (f + 1, false)]);
+            }
         }
     }
     counts
