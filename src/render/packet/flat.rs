@@ -273,16 +273,27 @@ struct Tested<S: Simd> {
     det: S::F,
 }
 
-/// `TriPack::test` of one triangle against every lane.
+/// A vertex in each lane's sheared frame: (x, y, z).
+type Vertex<S> = (<S as Simd>::F, <S as Simd>::F, <S as Simd>::F);
+
+/// A triangle's vertices in each lane's sheared frame, and its edge
+/// functions (of p1–p2, p2–p0, p0–p1).
 #[inline(always)]
-fn test<S: Simd>(r: &Sheared<S>, tri: &[[f32; 4]; 3], t_max: S::F) -> Tested<S> {
-    let zero = S::F::zero();
+fn sheared<S: Simd>(r: &Sheared<S>, tri: &[[f32; 4]; 3]) -> ([Vertex<S>; 3], [S::F; 3]) {
     let (ax, ay, az) = r.rel(&tri[0]);
     let (bx, by, bz) = r.rel(&tri[1]);
     let (cx, cy, cz) = r.rel(&tri[2]);
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
+    ([(ax, ay, az), (bx, by, bz), (cx, cy, cz)], [u, v, w])
+}
+
+/// `TriPack::test` of one triangle against every lane.
+#[inline(always)]
+fn test<S: Simd>(r: &Sheared<S>, tri: &[[f32; 4]; 3], t_max: S::F) -> Tested<S> {
+    let zero = S::F::zero();
+    let ([(ax, ay, az), (bx, by, bz), (cx, cy, cz)], [u, v, w]) = sheared(r, tri);
     let on_edge = u.eq(zero) | v.eq(zero) | w.eq(zero);
     let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
     let pos = u.gt(zero) | v.gt(zero) | w.gt(zero);
@@ -756,12 +767,7 @@ mod tests {
                 let v = |a: Vec3| V3::new(F1(a.x), F1(a.y), F1(a.z));
                 let r = Sheared::<Scalar>::new(&list, v(o), v(d));
                 for tri in list.verts.iter() {
-                    let (ax, ay, az) = r.rel(&tri[0]);
-                    let (bx, by, bz) = r.rel(&tri[1]);
-                    let (cx, cy, cz) = r.rel(&tri[2]);
-                    let u = cx * by - cy * bx;
-                    let v = ax * cy - ay * cx;
-                    let w = bx * ay - by * ax;
+                    let ([(ax, ay, az), (bx, by, bz), (cx, cy, cz)], [u, v, w]) = sheared(&r, tri);
                     let m = |a: F1, b: F1, c: F1| a.abs().max(b.abs()).max(c.abs());
                     let own = delta_t_det::<Scalar>(
                         m(ax, bx, cx),

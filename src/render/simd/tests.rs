@@ -77,7 +77,11 @@ fn agrees<S: Simd>() {
             for (l, &ix) in index.iter().enumerate() {
                 let want = sobol_4d1(key, ix, set);
                 for d in 0..4 {
-                    assert_eq!(v[d].lane(l), want[d], "index {ix}, set {set}, dimension {d}");
+                    assert_eq!(
+                        v[d].lane(l),
+                        want[d],
+                        "index {ix}, set {set}, dimension {d}"
+                    );
                 }
             }
         }
