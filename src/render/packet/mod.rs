@@ -553,7 +553,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
                 fresh |= 1 << l;
             }
             sampler.start(fresh, &pixel, &index);
-            let [u0, u1, _, _] = sampler.dims4(usplat(super::sampler::dims::PIXEL));
+            let [u0, u1] = sampler.dims2(usplat(super::sampler::dims::PIXEL));
             let film_x = S::F::load(&fx) + u0;
             let film_y = S::F::load(&fy) + u1;
             let nx = splat(2.0) * film_x / splat(width) - splat(1.0);
@@ -709,7 +709,7 @@ pub(super) fn tile<S: Simd, L: LaneSampler<S>, const ST: u8>(
         let (fs, ft) = frame::<S>(ng);
         let depth8 = p.depth * usplat(8);
         let [ua0, ua1, ua2, ua3] = sampler.dims4(usplat(4) + depth8);
-        let [ub0, ub1, _, _] = sampler.dims4(usplat(8) + depth8);
+        let [ub0, ub1] = sampler.dims2(usplat(8) + depth8);
 
         // Next-event estimation.
         if (ST == LIGHT || ST == MIS) && go.any() && !ps.piece_pmf.is_empty() {

@@ -11,7 +11,7 @@
 //!   sample index shuffled by a nested uniform scramble, the first two Sobol
 //!   dimensions, each scrambled on its own), every pair with its own
 //!   shuffle, so the pairs are independent paddings of one another; pairs
-//!   are computed four dimensions at a time. Scrambles are
+//!   are computed two or four dimensions at a time. Scrambles are
 //!   Laine–Karras-style hashes in the bit-reversed domain, where a carry
 //!   only ever moves from a bit to more significant ones of the reversed
 //!   value: each output bit depends on the input bits above it in the
@@ -57,35 +57,62 @@ pub fn owen_scramble_rev<U: Uint>(x: U, seed: U) -> U {
     x ^ (x * U::splat(0x53a2_2864))
 }
 
-/// Direction numbers of Sobol dimension 1 for the 16 bits of an index,
-/// bit-reversed: `DIRECTIONS[bit]`. Its primitive polynomial is x + 1 (Joe
-/// and Kuo's table: degree 1, m_1 = 1), so v_i = v_{i−1} ⊕ (v_{i−1} >> 1).
-/// (Dimension 0, van der Corput's, needs no table: its numbers are the
-/// index's own bits.)
-const DIRECTIONS: [u32; 16] = directions();
-
-const fn directions() -> [u32; 16] {
-    let mut v = [0u32; 16];
-    let mut i = 0;
-    while i < 16 {
-        v[i] = if i == 0 {
-            1u32 << 31
-        } else {
-            v[i - 1] ^ (v[i - 1] >> 1)
-        };
-        i += 1;
-    }
-    let mut i = 0;
-    while i < 16 {
-        v[i] = v[i].reverse_bits();
-        i += 1;
-    }
-    v
+/// Sobol dimension 1 of a 16-bit index, in the bit-reversed domain (bit j
+/// is the point's j-th binary digit, as the index's bit j is dimension 0's).
+///
+/// Dimension 1's primitive polynomial is x + 1 (Joe and Kuo's table: degree
+/// 1, m_1 = 1), so its direction numbers are v_i = v_{i−1} ⊕ (v_{i−1} ≫ 1):
+/// the rows of Pascal's triangle mod 2. By Lucas's theorem, digit j is then
+/// the XOR of the index bits i whose binary digits include j's (i & j = j),
+/// a superset sum over the bits of the index, which four butterfly steps
+/// compute — a step per bit of the digit's position.
+#[inline(always)]
+pub fn sobol_dim1_rev<U: Uint>(index: U) -> U {
+    let mut y = index;
+    y = y ^ ((y >> 1) & U::splat(0x5555));
+    y = y ^ ((y >> 2) & U::splat(0x3333));
+    y = y ^ ((y >> 4) & U::splat(0x0f0f));
+    y ^ ((y >> 8) & U::splat(0x00ff))
 }
 
-/// The four dimensions of set `set` of sample `index` (below 2¹⁶ within its
-/// block) of a pixel whose key is `pixel_key`, and the block number
-/// (`index >> 16`: each block of 2¹⁶ samples is another randomization).
+/// The seed of set `set` of sample `index` of a pixel whose key is
+/// `pixel_key`: each block of 2¹⁶ samples (`index >> 16`) is another
+/// randomization.
+#[inline(always)]
+fn set_seed<U: Uint>(pixel_key: U, index: U, set: U) -> U {
+    let block = index >> 16;
+    hash32(pixel_key ^ hash32(block ^ (set * U::splat(0x2545_f491))))
+}
+
+/// The keys of a set's two pairs: the index shuffle's, then each
+/// dimension's scramble.
+const PAIR_KEYS: [[u32; 3]; 2] = [
+    [0x79c6_8e4a, 0x912f_69ba, 0x174f_18ab],
+    [0x1b87_3593, 0x691e_72ca, 0xb40c_c1b8],
+];
+
+/// Pair `pair` (0 or 1) of a set whose seed is `seed`, for the index
+/// reversed (`rev`): the first two Sobol dimensions of the index under a
+/// nested uniform scramble (a shuffle of its own), each dimension then
+/// Owen-scrambled on its own.
+#[inline(always)]
+fn sobol_pair<S: Simd>(seed: S::U, rev: S::U, pair: usize) -> [S::F; 2] {
+    let u = S::U::splat;
+    let [shuffle, key0, key1] = PAIR_KEYS[pair];
+    let shuffled = owen_scramble_rev(rev, hash32(seed ^ u(shuffle)));
+    // Dimension 0's digits are the index's own bits.
+    let d0 = shuffled.reverse_bits() & u(0xffff);
+    let d1 = sobol_dim1_rev(d0);
+    let s0 = owen_scramble_rev(d0, hash32(seed ^ u(key0)));
+    let s1 = owen_scramble_rev(d1, hash32(seed ^ u(key1)));
+    [
+        to_unit::<S>(s0.reverse_bits()),
+        to_unit::<S>(s1.reverse_bits()),
+    ]
+}
+
+/// The four dimensions of set `set` of sample `index` of a pixel whose key
+/// is `pixel_key` (`index` below 2¹⁶ within its block of samples).
 ///
 /// A set is two 2D pairs, each the first two Sobol dimensions under an
 /// index shuffle of its own, so every pair is a (0, 2)-sequence: the light
@@ -95,38 +122,19 @@ const fn directions() -> [u32; 16] {
 /// box at 256 spp, the 2D pairs lower the MSE by 3–4%.)
 #[inline(always)]
 pub fn sobol_4d<S: Simd>(pixel_key: S::U, index: S::U, set: S::U) -> [S::F; 4] {
-    let u = S::U::splat;
-    let block = index >> 16;
-    let seed = hash32(pixel_key ^ hash32(block ^ (set * u(0x2545_f491))));
-    // Shuffle the index, once per pair: a nested uniform scramble, in the
-    // reversed domain.
-    let rev = (index & u(0xffff)).reverse_bits();
-    let shuffled = [
-        owen_scramble_rev(rev, hash32(seed ^ u(0x79c6_8e4a))),
-        owen_scramble_rev(rev, hash32(seed ^ u(0x1b87_3593))),
-    ];
-    // Bit b of the index is bit 31 − b of the reversed value; its direction
-    // numbers are XORed in when it is set. Dimension 0's numbers are 2^b
-    // (bit-reversed), so its sum is the shuffled index itself.
-    let mut acc = [u(0); 4];
-    for (pair, sh) in shuffled.iter().enumerate() {
-        acc[2 * pair] = sh.reverse_bits() & u(0xffff);
-    }
-    for (b, &dir) in DIRECTIONS.iter().enumerate() {
-        for (pair, sh) in shuffled.iter().enumerate() {
-            let on = u(0) - ((*sh >> (31 - b as u32)) & u(1));
-            acc[2 * pair + 1] = acc[2 * pair + 1] ^ (on & u(dir));
-        }
-    }
-    let keys = [0x912f_69ba, 0x174f_18ab, 0x691e_72ca, 0xb40c_c1b8];
-    // (Loops, not closures: a closure would not inherit the caller's
-    // target features, and its intrinsics would become calls.)
-    let mut out = [S::F::zero(); 4];
-    for d in 0..4 {
-        let scrambled = owen_scramble_rev(acc[d], hash32(seed ^ u(keys[d])));
-        out[d] = to_unit::<S>(scrambled.reverse_bits());
-    }
-    out
+    let seed = set_seed(pixel_key, index, set);
+    let rev = (index & S::U::splat(0xffff)).reverse_bits();
+    let [a, b] = sobol_pair::<S>(seed, rev, 0);
+    let [c, d] = sobol_pair::<S>(seed, rev, 1);
+    [a, b, c, d]
+}
+
+/// The first two dimensions of [`sobol_4d`]'s set, at half its cost.
+#[inline(always)]
+pub fn sobol_2d<S: Simd>(pixel_key: S::U, index: S::U, set: S::U) -> [S::F; 2] {
+    let seed = set_seed(pixel_key, index, set);
+    let rev = (index & S::U::splat(0xffff)).reverse_bits();
+    sobol_pair::<S>(seed, rev, 0)
 }
 
 /// The per-pixel keys of a render's seed, a 64-bit key per sample (two
@@ -163,6 +171,9 @@ pub trait LaneSampler<S: Simd>: Sized {
     /// Dimensions `first..first + 4` of each lane's sample (`first` a
     /// multiple of four, per lane).
     fn dims4(&self, first: S::U) -> [S::F; 4];
+    /// The first two of [`Self::dims4`]'s dimensions, for a caller that
+    /// needs no more.
+    fn dims2(&self, first: S::U) -> [S::F; 2];
 }
 
 /// [`super::Independent`] for lanes.
@@ -203,6 +214,13 @@ impl<S: Simd> LaneSampler<S> for IndependentLanes<S> {
         }
         out
     }
+    #[inline(always)]
+    fn dims2(&self, first: S::U) -> [S::F; 2] {
+        [
+            independent::<S>(self.lo, self.hi, first),
+            independent::<S>(self.lo, self.hi, first + S::U::splat(1)),
+        ]
+    }
 }
 
 /// [`super::Sobol`] for lanes.
@@ -238,5 +256,9 @@ impl<S: Simd> LaneSampler<S> for SobolLanes<S> {
     #[inline(always)]
     fn dims4(&self, first: S::U) -> [S::F; 4] {
         sobol_4d::<S>(self.key, self.index, first >> 2)
+    }
+    #[inline(always)]
+    fn dims2(&self, first: S::U) -> [S::F; 2] {
+        sobol_2d::<S>(self.key, self.index, first >> 2)
     }
 }

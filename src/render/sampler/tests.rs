@@ -27,6 +27,29 @@ fn same_inputs_same_values() {
     check::<Sobol>();
 }
 
+#[test]
+fn sobol_dimension_1_is_its_direction_numbers_sum() {
+    // The butterfly of `sobol_dim1_rev` against the definition: the XOR of
+    // dimension 1's direction numbers (v_0 = 2^31, v_i = v_{i-1} ^ v_{i-1} >> 1)
+    // over the index's set bits, for every 16-bit index.
+    use crate::render::simd::scalar::U1;
+    let mut v = [0u32; 16];
+    v[0] = 1 << 31;
+    for i in 1..16 {
+        v[i] = v[i - 1] ^ (v[i - 1] >> 1);
+    }
+    for index in 0..1u32 << 16 {
+        let sum = (0..16)
+            .filter(|b| index & (1 << b) != 0)
+            .fold(0u32, |acc, b| acc ^ v[b]);
+        assert_eq!(
+            lanes::sobol_dim1_rev(U1(index)).0,
+            sum.reverse_bits(),
+            "index {index}"
+        );
+    }
+}
+
 /// The first `n` points of (dim, dim + 1) for one pixel.
 fn points<S: Sampler>(seed: u64, n: u32, pixel: u32, dim: u32) -> Vec<glam::Vec2> {
     let mut s = S::new(seed, n);

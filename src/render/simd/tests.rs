@@ -66,16 +66,18 @@ fn agrees<S: Simd>() {
         let c = S::F::splat(0.1);
         assert_eq!(c.sub_mul(fa, fb).lane(i), (-a[i]).mul_add(b[i], 0.1));
     }
-    // The Sobol points of lanes (their direction numbers read from tables
-    // by permutes) are the scalar sampler's (bit by bit).
-    use crate::render::sampler::lanes::{sobol_4d, sobol_4d1};
+    // The Sobol points of lanes are the scalar sampler's (bit by bit), and
+    // the pair alone is the set's first pair.
+    use crate::render::sampler::lanes::{sobol_2d, sobol_4d, sobol_4d1};
     for start in (0..1u32 << 17).step_by(997) {
         let index: Vec<u32> = (0..w as u32).map(|l| start + l * 4099).collect();
         let key = 0x9e37_79b9u32.wrapping_mul(start | 1);
         for set in 0..3 {
             let v = sobol_4d::<S>(S::U::splat(key), S::U::load(&index), S::U::splat(set));
+            let pair = sobol_2d::<S>(S::U::splat(key), S::U::load(&index), S::U::splat(set));
             for (l, &ix) in index.iter().enumerate() {
                 let want = sobol_4d1(key, ix, set);
+                assert_eq!([pair[0].lane(l), pair[1].lane(l)], [want[0], want[1]]);
                 for d in 0..4 {
                     assert_eq!(
                         v[d].lane(l),
