@@ -202,28 +202,32 @@ impl obvhs::Boundable for BuildPrim {
 
 impl Bvh {
     /// Builds the tree over `prims` (at least one), after the flat list of
-    /// its largest triangles; or only the flat list when they are few.
-    pub fn build(prims: &[BuildPrim]) -> Self {
+    /// its largest triangles; or only the flat list when they are few. The
+    /// list is taken to be reused: the tree's primitives are compacted in
+    /// place rather than copied (a million of them are 70 MB).
+    pub fn build(mut prims: Vec<BuildPrim>) -> Self {
         let tris = prims.iter().filter(|p| p.tri.is_some()).count();
         if tris <= FLAT_MAX_TRIANGLES && prims.len() - tris <= FLAT_MAX_ANALYTIC {
-            return Self::flat(prims, (0..prims.len() as u32).collect());
+            let all: Vec<u32> = (0..prims.len() as u32).collect();
+            return Self::flat(&prims, &all);
         }
-        let large = flat_share(prims);
+        let large = flat_share(&prims);
+        let mut out = Self::flat(&prims, &large);
         if large.is_empty() {
-            let mut out = Self::flat(prims, Vec::new());
-            out.tree(prims, None);
+            out.tree(&prims, None);
             return out;
         }
-        let mut in_flat = vec![false; prims.len()];
-        for &i in &large {
-            in_flat[i as usize] = true;
+        // The rest, in order: `large` is sorted.
+        let mut rest = Vec::with_capacity(prims.len() - large.len());
+        let mut flat = large.iter().copied().peekable();
+        for i in 0..prims.len() {
+            if flat.next_if_eq(&(i as u32)).is_none() {
+                prims[rest.len()] = prims[i];
+                rest.push(i as u32);
+            }
         }
-        let rest: Vec<u32> = (0..prims.len() as u32)
-            .filter(|&i| !in_flat[i as usize])
-            .collect();
-        let sub: Vec<BuildPrim> = rest.iter().map(|&i| prims[i as usize]).collect();
-        let mut out = Self::flat(prims, large);
-        out.tree(&sub, Some(&rest));
+        prims.truncate(rest.len());
+        out.tree(&prims, Some(&rest));
         out
     }
 
@@ -239,8 +243,12 @@ impl Bvh {
         };
         let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
         let counts = subtree_counts(&bvh2, prims);
-        self.nodes.reserve(prims.len() / 16 + 1);
-        self.packs.reserve(prims.len() / 6 + 1);
+        // Room for the tree up front, on huge pages before it is written.
+        // Room only: pages never touched cost nothing, so the guess is
+        // generous (1.31 M triangles of a sphere take 36 k nodes and 211 k
+        // packs); should a tree need more, its vectors grow as usual.
+        reserve_on_huge_pages(&mut self.nodes, prims.len() / 16 + 1);
+        reserve_on_huge_pages(&mut self.packs, prims.len() / 4 + 1);
         let c = Collapse {
             b2: &bvh2,
             prims,
@@ -258,8 +266,6 @@ impl Bvh {
                 *id = ids[*id as usize];
             }
         }
-        self.nodes = on_huge_pages(std::mem::take(&mut self.nodes));
-        self.packs = on_huge_pages(std::mem::take(&mut self.packs));
     }
 
     /// The number of packs in the flat list: the first of [`Bvh::packs`].
@@ -291,9 +297,9 @@ impl Bvh {
     /// its triangles in packs in the order given (the builder gives a
     /// shape's triangles together, so a quad's two share a pack), and its
     /// analytic primitives.
-    fn flat(prims: &[BuildPrim], ids: Vec<u32>) -> Self {
+    fn flat(prims: &[BuildPrim], ids: &[u32]) -> Self {
         let (mut tris, mut tri_ids, mut analytic) = (Vec::new(), Vec::new(), Vec::new());
-        for i in ids {
+        for &i in ids {
             match prims[i as usize].tri {
                 Some(t) => {
                     tris.push(t);
@@ -786,36 +792,27 @@ impl Stack {
     }
 }
 
-/// The vector moved into memory the kernel is asked to back with 2 MiB
-/// pages (transparent huge pages, where they are on `madvise`): a ray through
-/// a tree of a million triangles touches a dozen places far apart, and on
-/// 4 KiB pages each of them is also a TLB miss.
-fn on_huge_pages<T: Copy>(v: Vec<T>) -> Vec<T> {
+/// Reserves room for `extra` more items in `v`, asking the kernel to back
+/// the new room with 2 MiB pages (transparent huge pages, where they are on
+/// `madvise`) before anything is written there: a ray through a tree of a
+/// million triangles touches a dozen places far apart, and on 4 KiB pages
+/// each of them is also a TLB miss. Only the tree is advised: for a load's
+/// short-lived buffers, faulting in and zeroing whole 2 MiB pages cost more
+/// system time than the small pages did.
+fn reserve_on_huge_pages<T>(v: &mut Vec<T>, extra: usize) {
     const HUGE: usize = 2 << 20;
-    let bytes = std::mem::size_of_val(&v[..]);
-    if bytes < 2 * HUGE {
-        return v;
-    }
-    // Room for the data from a 2 MiB boundary on.
-    let extra = HUGE.div_ceil(std::mem::size_of::<T>());
-    let mut out: Vec<T> = Vec::with_capacity(v.len() + extra);
+    v.reserve(extra);
     #[cfg(target_os = "linux")]
     {
-        let start = out.as_ptr() as usize;
-        let aligned = start.next_multiple_of(HUGE);
-        let end = (start + out.capacity() * std::mem::size_of::<T>()) / HUGE * HUGE;
-        if end > aligned {
-            // SAFETY: the range lies inside `out`'s allocation, not yet
-            // touched; madvise only changes how the kernel backs it.
+        let size = std::mem::size_of::<T>();
+        let start = (v.as_ptr() as usize + v.len() * size).next_multiple_of(HUGE);
+        let end = (v.as_ptr() as usize + v.capacity() * size) / HUGE * HUGE;
+        if end > start {
+            // SAFETY: the range lies inside `v`'s allocation, past its
+            // items; madvise only changes how the kernel backs it.
             unsafe {
-                libc::madvise(
-                    aligned as *mut libc::c_void,
-                    end - aligned,
-                    libc::MADV_HUGEPAGE,
-                );
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
             }
         }
     }
-    out.extend_from_slice(&v);
-    out
 }

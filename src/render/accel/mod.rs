@@ -102,7 +102,7 @@ impl Accel {
             })
             .collect();
         drop(prims);
-        let bvh = Bvh::build(&build);
+        let bvh = Bvh::build(build);
         for (pack, ids) in bvh.packs.iter().map(|p| &p.ids).enumerate() {
             for (l, &id) in ids.iter().enumerate() {
                 if let Slot::Tri { lane, .. } = &mut slots[id as usize] {
