@@ -95,11 +95,14 @@ impl Builder {
         &mut self,
         shape: u32,
         tris: impl Iterator<Item = ([DVec3; 3], Option<DVec3>, Option<[u32; 3]>)>,
-    ) {
+    ) -> Range<usize> {
         self.add_triangles_uv(shape, tris.map(|(p, f, n)| (p, f, n, None)))
     }
 
-    fn add_triangles_uv(&mut self, shape: u32, tris: impl Iterator<Item = Tri>) {
+    /// Adds the triangles of shape `shape` (those with area in f32);
+    /// returns the range of primitives they took.
+    fn add_triangles_uv(&mut self, shape: u32, tris: impl Iterator<Item = Tri>) -> Range<usize> {
+        let first = self.prims.len();
         // Grown once for a whole mesh: a million triangles grown by doubling
         // would be copied about twice over and touch twice the pages.
         let n = tris.size_hint().0;
@@ -135,6 +138,7 @@ impl Builder {
             });
             self.prims.push(Prim::Tri { p: pf, tri });
         }
+        first..self.prims.len()
     }
 
     /// The emitter of the triangles among primitives `prims` (a shape's),
@@ -542,8 +546,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                 let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
                     .map(|(x, y)| m.transform_point3(DVec3::new(x, y, 0.0)));
                 let f = nm * DVec3::Z;
-                let first = b.prims.len();
-                b.add_triangles(
+                let added = b.add_triangles(
                     shape,
                     [
                         ([c[0], c[1], c[2]], Some(f), None),
@@ -551,7 +554,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                     ]
                     .into_iter(),
                 );
-                b.emitter(first..b.prims.len(), emission)
+                b.emitter(added, emission)
             }
             ShapeDesc::Cube(_) => {
                 let mut tris = Vec::with_capacity(12);
@@ -570,9 +573,8 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                         tris.push(([c[0], c[2], c[3]], Some(f), None));
                     }
                 }
-                let first = b.prims.len();
-                b.add_triangles(shape, tris.into_iter());
-                b.emitter(first..b.prims.len(), emission)
+                let added = b.add_triangles(shape, tris.into_iter());
+                b.emitter(added, emission)
             }
             ShapeDesc::Mesh(mesh) => {
                 let base = b.normals.len() as u32;
@@ -589,8 +591,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                     .map(|p| m.transform_point3(DVec3::from_array(*p)))
                     .collect();
                 let has_normals = mesh.normals.is_some();
-                let first = b.prims.len();
-                b.add_triangles(
+                let added = b.add_triangles(
                     shape,
                     mesh.indices.iter().map(|t| {
                         let ix = has_normals.then(|| [base + t[0], base + t[1], base + t[2]]);
@@ -601,7 +602,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                         )
                     }),
                 );
-                b.emitter(first..b.prims.len(), emission)
+                b.emitter(added, emission)
             }
             ShapeDesc::Sphere(s) => {
                 let c = DVec3::from_array(s.center);
