@@ -454,7 +454,7 @@ impl Scene {
     #[inline]
     pub fn light_radiance(&self, ls: &LightSample) -> Vec3 {
         if let (Some((shape, bary)), Some(prim)) = (ls.varying, ls.prim) {
-            if let PrimRef::Tri { tri, .. } = self.accel.prim(prim) {
+            if let Some(tri) = self.accel.tri_id(prim) {
                 return self.emitted_at(shape, tri, bary);
             }
         }

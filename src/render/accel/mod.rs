@@ -175,6 +175,17 @@ impl Accel {
         self.slots.iter().any(|s| !matches!(s, Slot::Tri { .. }))
     }
 
+    /// The triangle id of primitive `prim`, if it is a triangle: from its
+    /// slot alone, without reading its vertices (a read far away in the
+    /// packs for each of a million triangles, when all of them are asked).
+    #[inline]
+    pub fn tri_id(&self, prim: u32) -> Option<u32> {
+        match self.slots[prim as usize] {
+            Slot::Tri { tri, .. } => Some(tri),
+            _ => None,
+        }
+    }
+
     /// Every primitive, in the order the accel was built from.
     pub fn prims(&self) -> impl Iterator<Item = PrimRef> + '_ {
         (0..self.slots.len() as u32).map(|i| self.prim(i))

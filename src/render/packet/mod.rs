@@ -28,7 +28,7 @@
 mod flat;
 mod shadows;
 
-use super::accel::{PrimRef, LANES};
+use super::accel::LANES;
 use super::film::Accum;
 use super::geometry::gamma;
 use super::integrator::{Counters, Strategy};
@@ -231,12 +231,12 @@ impl<'a> PacketScene<'a> {
             light_area.push(area);
         }
         let words = scene.accel.pack_words();
-        let prim_shape: Vec<u32> = scene
-            .accel
-            .prims()
-            .map(|p| match p {
-                PrimRef::Tri { tri, .. } => scene.tris[tri as usize].shape,
-                _ => 0,
+        let prim_shape: Vec<u32> = (0..scene.accel.len() as u32)
+            .map(|p| {
+                scene
+                    .accel
+                    .tri_id(p)
+                    .map_or(0, |t| scene.tris[t as usize].shape)
             })
             .collect();
         let (alias_prob, alias) = alias.tables();
