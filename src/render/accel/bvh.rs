@@ -22,7 +22,9 @@ use crate::render::geometry::Ray;
 use glam::Vec3;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
+use rayon::prelude::*;
 use std::mem::MaybeUninit;
+use std::sync::atomic::{AtomicU64, Ordering};
 use wide::f32x8;
 
 /// Children of a node.
@@ -243,28 +245,39 @@ impl Bvh {
         };
         let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
         let counts = subtree_counts(&bvh2, prims);
-        // Room for the tree up front, on huge pages before it is written.
-        // Room only: pages never touched cost nothing, so the guess is
-        // generous (1.31 M triangles of a sphere take 36 k nodes and 211 k
-        // packs); should a tree need more, its vectors grow as usual.
-        reserve_on_huge_pages(&mut self.nodes, prims.len() / 16 + 1);
-        reserve_on_huge_pages(&mut self.packs, prims.len() / 4 + 1);
-        let c = Collapse {
+        let mut c = Collapse {
             b2: &bvh2,
             prims,
+            ids,
             counts: &counts,
+            first_node: self.nodes.len(),
+            plans: Vec::new(),
+            sizes: Vec::new(),
         };
-        c.node(self, 0);
-        drop(bvh2);
-        if let Some(ids) = ids {
-            for pack in &mut self.packs[self.flat..] {
-                for id in &mut pack.ids {
-                    *id = ids[*id as usize];
-                }
-            }
-            for id in &mut self.analytic {
-                *id = ids[*id as usize];
-            }
+        let total = c.plan(0);
+        // Room for the tree, on huge pages before it is written.
+        reserve_on_huge_pages(&mut self.nodes, total.nodes);
+        reserve_on_huge_pages(&mut self.packs, total.packs);
+        self.analytic.reserve(total.analytic);
+        let base = Size {
+            nodes: self.nodes.len(),
+            packs: self.packs.len(),
+            analytic: self.analytic.len(),
+        };
+        let out = Out {
+            nodes: &mut self.nodes.spare_capacity_mut()[..total.nodes],
+            packs: &mut self.packs.spare_capacity_mut()[..total.packs],
+            analytic: &mut self.analytic.spare_capacity_mut()[..total.analytic],
+            base,
+        };
+        c.write(out);
+        // SAFETY: `write` wrote every item of the three ranges (it takes
+        // each subtree's exact share and asserts that nothing is left), so
+        // the items past the old lengths are initialized.
+        unsafe {
+            self.nodes.set_len(base.nodes + total.nodes);
+            self.packs.set_len(base.packs + total.packs);
+            self.analytic.set_len(base.analytic + total.analytic);
         }
     }
 
@@ -346,12 +359,94 @@ fn flat_share(prims: &[BuildPrim]) -> Vec<u32> {
 }
 
 /// The binary tree being collapsed, with the primitive counts of every
-/// subtree: all, and analytic.
+/// subtree (all, and analytic), and the wide tree planned from it.
+///
+/// The collapse runs in two passes. The first, [`Collapse::plan`], decides
+/// every wide node's children in depth-first order, on one thread (it reads
+/// only the binary nodes), and counts the nodes, packs and analytic
+/// primitives under each. The second, [`Collapse::write`], then knows where
+/// every subtree goes and writes disjoint ranges in parallel (the leaves'
+/// random reads of the primitives are most of the work), giving the very
+/// tree a serial depth-first collapse gives.
 struct Collapse<'a> {
     b2: &'a Bvh2,
     prims: &'a [BuildPrim],
-    counts: &'a [[u32; 2]],
+    /// The primitive id of each index into `prims` (None: the same).
+    ids: Option<&'a [u32]>,
+    counts: &'a Counts,
+    /// The index of the tree's first node, which `plans` and `sizes` start
+    /// at.
+    first_node: usize,
+    /// Per wide node, by index: its children, and what its subtree holds
+    /// (a leaf's own node: no children, itself).
+    plans: Vec<Plan>,
+    sizes: Vec<Size>,
 }
+
+/// A wide node's children: binary nodes, each a subtree of its own, a leaf
+/// in the node's slots, or a leaf given a node of its own.
+#[derive(Clone, Copy)]
+struct Plan {
+    kids: [(u32, Kid); WIDTH],
+    len: usize,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Kid {
+    Node,
+    Leaf,
+    Boxed,
+}
+
+/// Items of the wide tree: a subtree's count of each, or where its first
+/// ones go.
+#[derive(Clone, Copy, Default, Debug)]
+struct Size {
+    nodes: usize,
+    packs: usize,
+    analytic: usize,
+}
+
+impl std::ops::AddAssign for Size {
+    fn add_assign(&mut self, o: Size) {
+        self.nodes += o.nodes;
+        self.packs += o.packs;
+        self.analytic += o.analytic;
+    }
+}
+
+/// The ranges a subtree writes, and the global index of their first items.
+struct Out<'a> {
+    nodes: &'a mut [MaybeUninit<Node>],
+    packs: &'a mut [MaybeUninit<TriPack>],
+    analytic: &'a mut [MaybeUninit<u32>],
+    base: Size,
+}
+
+impl<'a> Out<'a> {
+    /// Takes the first `size` items off the ranges.
+    fn take(&mut self, size: Size) -> Out<'a> {
+        let nodes = std::mem::take(&mut self.nodes).split_at_mut(size.nodes);
+        let packs = std::mem::take(&mut self.packs).split_at_mut(size.packs);
+        let analytic = std::mem::take(&mut self.analytic).split_at_mut(size.analytic);
+        (self.nodes, self.packs, self.analytic) = (nodes.1, packs.1, analytic.1);
+        let base = self.base;
+        self.base += size;
+        Out {
+            nodes: nodes.0,
+            packs: packs.0,
+            analytic: analytic.0,
+            base,
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.nodes.is_empty() && self.packs.is_empty() && self.analytic.is_empty()
+    }
+}
+
+/// Subtrees with fewer nodes are written on the thread that reaches them.
+const PARALLEL_NODES: usize = 64;
 
 impl Collapse<'_> {
     fn area(&self, k: usize) -> f32 {
@@ -366,7 +461,7 @@ impl Collapse<'_> {
     /// Whether binary node `k` is a leaf of the wide tree: few enough
     /// primitives for two packs and its analytic slots.
     fn is_leaf(&self, k: usize) -> bool {
-        self.counts[k][0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
+        self.counts.get(k)[0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
     }
 
     /// The primitives under binary node `k`.
@@ -385,34 +480,45 @@ impl Collapse<'_> {
     /// The slots leaf `k` takes: one for its triangles, one per analytic
     /// primitive.
     fn leaf_slots(&self, k: usize) -> usize {
-        let [all, analytic] = self.counts[k].map(|c| c as usize);
+        let [all, analytic] = self.counts.get(k).map(|c| c as usize);
         analytic + (analytic < all) as usize
     }
 
-    /// Makes a wide node from binary node `n2`; returns its index.
+    /// What leaf `k` holds: its packs (none, one, or two past a pack's
+    /// worth of triangles) and analytic primitives.
+    fn leaf_size(&self, k: usize) -> Size {
+        let [all, analytic] = self.counts.get(k).map(|c| c as usize);
+        let tris = all - analytic;
+        Size {
+            nodes: 0,
+            packs: (tris > 0) as usize + (tris > LANES) as usize,
+            analytic,
+        }
+    }
+
+    /// Plans the wide node made from binary node `n2` and, depth first, its
+    /// subtree, which it numbers from `self.plans.len()` as the nodes will
+    /// be; returns what the subtree holds.
     ///
-    /// It takes `n2`'s children and keeps opening the largest child too big
-    /// for a leaf (Wald et al.'s greedy collapse) while it has fewer than
-    /// eight. Leaves are never split further: a pack costs one test whether
-    /// it holds one triangle or eight, and fuller packs are less memory for
-    /// a ray to wait for.
-    fn node(&self, out: &mut Bvh, n2: usize) -> u32 {
-        let index = out.nodes.len();
-        out.nodes.push(Node::empty());
+    /// A node takes `n2`'s children and keeps opening the largest child too
+    /// big for a leaf (Wald et al.'s greedy collapse) while it has fewer
+    /// than eight. Leaves are never split further: a pack costs one test
+    /// whether it holds one triangle or eight, and fuller packs are less
+    /// memory for a ray to wait for.
+    fn plan(&mut self, n2: usize) -> Size {
+        let index = self.plans.len();
         let mut kids: Vec<usize> = if self.b2.nodes[n2].is_leaf() {
             vec![n2]
         } else {
             self.children(n2).to_vec()
         };
         while kids.len() < WIDTH {
-            let largest = |pred: &dyn Fn(usize) -> bool| {
-                kids.iter()
-                    .enumerate()
-                    .filter(|(_, &k)| pred(k))
-                    .max_by(|a, b| self.area(*a.1).total_cmp(&self.area(*b.1)))
-                    .map(|(i, _)| i)
-            };
-            let open = largest(&|k| !self.is_leaf(k));
+            let open = kids
+                .iter()
+                .enumerate()
+                .filter(|(_, &k)| !self.is_leaf(k))
+                .max_by(|a, b| self.area(*a.1).total_cmp(&self.area(*b.1)))
+                .map(|(i, _)| i);
             let Some(i) = open else { break };
             let k = kids.swap_remove(i);
             kids.extend(self.children(k));
@@ -441,50 +547,145 @@ impl Collapse<'_> {
                 .unwrap();
             boxed[worst] = true;
         }
-        let mut slot = 0;
+        let mut plan = Plan {
+            kids: [(0, Kid::Leaf); WIDTH],
+            len: kids.len(),
+        };
         for (i, &k) in kids.iter().enumerate() {
-            if !self.is_leaf(k) {
-                let child = self.node(out, k);
-                out.nodes[index].set(slot, self.b2.nodes[k].aabb(), child);
-                slot += 1;
-            } else if boxed[i] {
-                let child = out.nodes.len() as u32;
-                out.nodes.push(Node::empty());
-                for (s, (aabb, c)) in self.leaf(out, k).into_iter().enumerate() {
-                    out.nodes[child as usize].set(s, &aabb, c);
-                }
-                out.nodes[index].set(slot, self.b2.nodes[k].aabb(), child);
-                slot += 1;
-            } else {
-                for (aabb, c) in self.leaf(out, k) {
-                    out.nodes[index].set(slot, &aabb, c);
-                    slot += 1;
+            let kind = match (self.is_leaf(k), boxed[i]) {
+                (false, _) => Kid::Node,
+                (true, false) => Kid::Leaf,
+                (true, true) => Kid::Boxed,
+            };
+            plan.kids[i] = (k as u32, kind);
+        }
+        self.plans.push(plan);
+        self.sizes.push(Size::default());
+        let mut size = Size {
+            nodes: 1,
+            ..Size::default()
+        };
+        for &(k, kind) in &plan.kids[..plan.len] {
+            let k = k as usize;
+            match kind {
+                Kid::Node => size += self.plan(k),
+                Kid::Leaf => size += self.leaf_size(k),
+                Kid::Boxed => {
+                    // Its node takes the next index: a plan of no children
+                    // keeps the numbering the nodes'.
+                    let leaf = Size {
+                        nodes: 1,
+                        ..self.leaf_size(k)
+                    };
+                    self.plans.push(Plan {
+                        kids: [(0, Kid::Leaf); WIDTH],
+                        len: 0,
+                    });
+                    self.sizes.push(leaf);
+                    size += leaf;
                 }
             }
         }
-        index as u32
+        self.sizes[index] = size;
+        size
     }
 
-    /// The slots of leaf `k`: a pack of its triangles, and each analytic
-    /// primitive alone.
-    fn leaf(&self, out: &mut Bvh, k: usize) -> Vec<(Aabb, u32)> {
+    /// Writes a planned node and its subtree into `out`, exactly their
+    /// share of the tree (the node first, at `out.base.nodes`), its larger
+    /// subtrees in parallel.
+    fn write(&self, mut out: Out) {
+        let index = out.base.nodes - self.first_node;
+        let plan = &self.plans[index];
+        let me = out.take(Size {
+            nodes: 1,
+            ..Size::default()
+        });
+        let mut node = Node::empty();
+        let mut subtrees = Vec::new();
+        let mut slot = 0;
+        for &(k, kind) in &plan.kids[..plan.len] {
+            let k = k as usize;
+            let aabb = self.b2.nodes[k].aabb();
+            match kind {
+                Kid::Node => {
+                    let child = out.base.nodes;
+                    node.set(slot, aabb, child as u32);
+                    slot += 1;
+                    subtrees.push(out.take(self.sizes[child - self.first_node]));
+                }
+                Kid::Boxed => {
+                    let child = out.base.nodes;
+                    let leaf = out.take(Size {
+                        nodes: 1,
+                        ..self.leaf_size(k)
+                    });
+                    let mut own = Node::empty();
+                    let (mut packs, mut analytic) =
+                        (leaf.packs.iter_mut(), leaf.analytic.iter_mut());
+                    let base = leaf.base;
+                    for (s, (aabb, c)) in self.leaf(k, base, &mut packs, &mut analytic).enumerate()
+                    {
+                        own.set(s, &aabb, c);
+                    }
+                    leaf.nodes[0].write(own);
+                    node.set(slot, aabb, child as u32);
+                    slot += 1;
+                }
+                Kid::Leaf => {
+                    let leaf = out.take(self.leaf_size(k));
+                    let (mut packs, mut analytic) =
+                        (leaf.packs.iter_mut(), leaf.analytic.iter_mut());
+                    for (aabb, c) in self.leaf(k, leaf.base, &mut packs, &mut analytic) {
+                        node.set(slot, &aabb, c);
+                        slot += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            out.is_empty(),
+            "a wide subtree's plan and its writing disagree"
+        );
+        me.nodes[0].write(node);
+        if subtrees.iter().any(|o| o.nodes.len() >= PARALLEL_NODES) {
+            subtrees.into_par_iter().for_each(|o| self.write(o));
+        } else {
+            for o in subtrees {
+                self.write(o);
+            }
+        }
+    }
+
+    /// Writes leaf `k`'s pack or two and its analytic primitives (the
+    /// first ones at the global indices `base`) and returns its slots: each
+    /// analytic primitive alone, then a pack slot for its triangles.
+    fn leaf<'p>(
+        &self,
+        k: usize,
+        base: Size,
+        packs: &mut impl Iterator<Item = &'p mut MaybeUninit<TriPack>>,
+        analytic: &mut impl Iterator<Item = &'p mut MaybeUninit<u32>>,
+    ) -> impl Iterator<Item = (Aabb, u32)> {
+        let id = |p: u32| self.ids.map_or(p, |ids| ids[p as usize]);
         let mut ids = Vec::new();
         self.prims_under(k, &mut ids);
         let mut slots = Vec::new();
         let mut tris = Vec::new();
         let mut tri_ids = Vec::new();
         let mut tri_box = Aabb::empty();
+        let mut next_analytic = base.analytic;
         for &p in &ids {
             let bp = &self.prims[p as usize];
             match bp.tri {
                 Some(t) => {
                     tris.push(t);
-                    tri_ids.push(p);
+                    tri_ids.push(id(p));
                     tri_box = tri_box.union(&bp.aabb);
                 }
                 None => {
-                    slots.push((bp.aabb, LEAF | ANALYTIC | out.analytic.len() as u32));
-                    out.analytic.push(p);
+                    slots.push((bp.aabb, LEAF | ANALYTIC | next_analytic as u32));
+                    next_analytic += 1;
+                    analytic.next().expect("planned").write(id(p));
                 }
             }
         }
@@ -495,69 +696,118 @@ impl Collapse<'_> {
             let half = tris.len().div_ceil(2);
             slots.push((
                 tri_box,
-                LEAF | if two { TWO } else { 0 } | out.packs.len() as u32,
+                LEAF | if two { TWO } else { 0 } | base.packs as u32,
             ));
             let n = if two { half } else { LANES };
             for (t, ids) in tris.chunks(n).zip(tri_ids.chunks(n)) {
-                out.packs.push(TriPack::new(t, ids));
+                packs.next().expect("planned").write(TriPack::new(t, ids));
             }
         }
-        slots
+        slots.into_iter()
     }
 }
 
 /// The primitive counts under every node of a binary tree: all, and
-/// analytic ones.
-fn subtree_counts(b2: &Bvh2, prims: &[BuildPrim]) -> Vec<[u32; 2]> {
-    let mut counts = vec![[0u32; 2]; b2.nodes.len()];
+/// analytic ones, each node's written once (so relaxed atomics suffice:
+/// they are plain stores, and make the writes from several threads safe).
+struct Counts(Vec<AtomicU64>);
+
+impl Counts {
+    #[inline]
+    fn get(&self, k: usize) -> [u32; 2] {
+        let c = self.0[k].load(Ordering::Relaxed);
+        [c as u32, (c >> 32) as u32]
+    }
+}
+
+/// Binary subtrees this many levels below the root are counted each on one
+/// thread (2¹⁰ of them, plenty to share): above, the two halves in
+/// parallel.
+const COUNT_SPLIT_DEPTH: u32 = 10;
+
+/// [`Counts`] of the binary tree `b2` over `prims`.
+fn subtree_counts(b2: &Bvh2, prims: &[BuildPrim]) -> Counts {
+    let counts = Counts(
+        (0..b2.nodes.len())
+            .into_par_iter()
+            .map(|_| AtomicU64::new(0))
+            .collect(),
+    );
+    if b2.nodes.is_empty() {
+        return counts;
+    }
     // (A mesh has no analytic primitive: then none is looked up, a read
     // per primitive in the tree's order, far apart in memory.)
-    let any_analytic = prims.iter().any(|p| p.tri.is_none());
-    let leaf = |n: &obvhs::bvh2::node::Bvh2Node| {
-        let first = n.first_index as usize;
-        let ids = &b2.primitive_indices[first..first + n.prim_count as usize];
-        let analytic = match any_analytic {
-            true => ids
-                .iter()
-                .filter(|&&p| prims[p as usize].tri.is_none())
-                .count(),
-            false => 0,
-        };
-        [n.prim_count, analytic as u32]
+    let any_analytic = prims.par_iter().any(|p| p.tri.is_none());
+    let c = SubtreeCounter {
+        b2,
+        prims,
+        any_analytic,
+        counts: &counts,
     };
-    let sum = |a: [u32; 2], b: [u32; 2]| [a[0] + b[0], a[1] + b[1]];
-    // Children come after their parent in obvhs's node order, so one pass
-    // from the back sees every child before its parent.
-    if b2.children_are_ordered_after_parents {
-        for k in (0..b2.nodes.len()).rev() {
-            let n = &b2.nodes[k];
-            counts[k] = if n.is_leaf() {
-                leaf(n)
-            } else {
-                let f = n.first_index as usize;
-                sum(counts[f], counts[f + 1])
-            };
+    c.count(0, 0);
+    counts
+}
+
+struct SubtreeCounter<'a> {
+    b2: &'a Bvh2,
+    prims: &'a [BuildPrim],
+    any_analytic: bool,
+    counts: &'a Counts,
+}
+
+impl SubtreeCounter<'_> {
+    /// Counts binary node `k` (at `depth`) and its subtree; returns its
+    /// counts.
+    fn count(&self, k: usize, depth: u32) -> [u32; 2] {
+        let n = &self.b2.nodes[k];
+        if n.is_leaf() || depth >= COUNT_SPLIT_DEPTH {
+            return self.count_serial(k);
         }
-    } else {
-        // Depth first with a stack of (node, children done).
-        let mut stack = Vec::new();
-        if !b2.nodes.is_empty() {
-            stack.push((0usize, false));
-        }
+        let f = n.first_index as usize;
+        let (a, b) = rayon::join(|| self.count(f, depth + 1), || self.count(f + 1, depth + 1));
+        self.store(k, [a[0] + b[0], a[1] + b[1]])
+    }
+
+    /// [`SubtreeCounter::count`] on this thread, depth first with a stack
+    /// of (node, children done): a tree may be deeper than the machine
+    /// stack would allow a recursion.
+    fn count_serial(&self, root: usize) -> [u32; 2] {
+        let mut stack = vec![(root, false)];
         while let Some((k, done)) = stack.pop() {
-            let n = &b2.nodes[k];
+            let n = &self.b2.nodes[k];
             if n.is_leaf() {
-                counts[k] = leaf(n);
+                self.store(k, self.leaf(n));
             } else if done {
                 let f = n.first_index as usize;
-                counts[k] = sum(counts[f], counts[f + 1]);
+                let (a, b) = (self.counts.get(f), self.counts.get(f + 1));
+                self.store(k, [a[0] + b[0], a[1] + b[1]]);
             } else {
                 let f = n.first_index as usize;
                 stack.extend([(k, true), (f, false), (f + 1, false)]);
             }
         }
+        self.counts.get(root)
     }
-    counts
+
+    fn leaf(&self, n: &obvhs::bvh2::node::Bvh2Node) -> [u32; 2] {
+        let first = n.first_index as usize;
+        let ids = &self.b2.primitive_indices[first..first + n.prim_count as usize];
+        let analytic = match self.any_analytic {
+            true => ids
+                .iter()
+                .filter(|&&p| self.prims[p as usize].tri.is_none())
+                .count(),
+            false => 0,
+        };
+        [n.prim_count, analytic as u32]
+    }
+
+    fn store(&self, k: usize, c: [u32; 2]) -> [u32; 2] {
+        let packed = c[0] as u64 | (c[1] as u64) << 32;
+        self.counts.0[k].store(packed, Ordering::Relaxed);
+        c
+    }
 }
 
 impl Bvh {

@@ -21,6 +21,7 @@ use super::shape::{Disk, Sphere, TriRay};
 use bvh::{BuildPrim, Bvh, Leaf};
 use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
+use rayon::prelude::*;
 
 /// One primitive as the scene builder hands it over.
 #[derive(Clone, Copy, Debug)]
@@ -91,8 +92,9 @@ impl Accel {
                 disks,
             };
         }
+        // In parallel: a million of them are 70 MB of fresh memory.
         let build: Vec<BuildPrim> = prims
-            .iter()
+            .par_iter()
             .map(|p| BuildPrim {
                 aabb: padded(prim_aabb(p, &spheres, &disks)),
                 tri: match p {
@@ -544,6 +546,32 @@ mod tests {
         let st = accel.stats();
         assert!(st.nodes > 1 && st.packs > 300, "{st:?}");
         agrees_with_brute_force(&accel, &prims, &spheres, &disks, 5000);
+    }
+
+    /// The collapse writes subtrees in parallel into ranges planned ahead:
+    /// the tree must not depend on how many threads wrote it (an image is
+    /// a function of its seed and settings alone).
+    #[test]
+    fn the_tree_is_the_same_on_any_number_of_threads() {
+        let (prims, spheres, disks) = soup(30_000, 6);
+        let on = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let accel =
+                pool.install(|| Accel::build(prims.clone(), spheres.clone(), disks.clone()));
+            let bvh = accel.bvh.as_ref().unwrap();
+            assert!(
+                bvh.nodes.len() > 500,
+                "a tree deep enough to be written in parallel"
+            );
+            format!(
+                "{:?} {:?} {:?} {:?}",
+                bvh.nodes, bvh.packs, bvh.analytic, accel.slots
+            )
+        };
+        assert!(on(1) == on(3), "one thread and three built different trees");
     }
 
     #[test]
