@@ -667,14 +667,14 @@ impl Collapse<'_> {
         analytic: &mut impl Iterator<Item = &'p mut MaybeUninit<u32>>,
     ) -> impl Iterator<Item = (Aabb, u32)> {
         let id = |p: u32| self.ids.map_or(p, |ids| ids[p as usize]);
-        let mut ids = Vec::new();
-        self.prims_under(k, &mut ids);
+        let mut under = Vec::new();
+        self.prims_under(k, &mut under);
         let mut slots = Vec::new();
         let mut tris = Vec::new();
         let mut tri_ids = Vec::new();
         let mut tri_box = Aabb::empty();
         let mut next_analytic = base.analytic;
-        for &p in &ids {
+        for &p in &under {
             let bp = &self.prims[p as usize];
             match bp.tri {
                 Some(t) => {
