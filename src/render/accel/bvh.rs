@@ -874,6 +874,12 @@ impl Bvh {
                         stack.push(e);
                     }
                     current = near[n - 1].1;
+                    // A leaf of two packs is ten cache lines, and the
+                    // second pack's test would ask for its lines only after
+                    // the first's: asked for now, they arrive together.
+                    if current & LEAF != 0 {
+                        self.prefetch(current);
+                    }
                     continue;
                 }
             } else {
