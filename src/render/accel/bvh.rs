@@ -615,16 +615,12 @@ impl Collapse<'_> {
                 }
                 Kid::Boxed => {
                     let child = out.base.nodes;
-                    let leaf = out.take(Size {
+                    let mut leaf = out.take(Size {
                         nodes: 1,
                         ..self.leaf_size(k)
                     });
                     let mut own = Node::empty();
-                    let (mut packs, mut analytic) =
-                        (leaf.packs.iter_mut(), leaf.analytic.iter_mut());
-                    let base = leaf.base;
-                    for (s, (aabb, c)) in self.leaf(k, base, &mut packs, &mut analytic).enumerate()
-                    {
+                    for (s, (aabb, c)) in self.leaf(k, &mut leaf).enumerate() {
                         own.set(s, &aabb, c);
                     }
                     leaf.nodes[0].write(own);
@@ -632,10 +628,8 @@ impl Collapse<'_> {
                     slot += 1;
                 }
                 Kid::Leaf => {
-                    let leaf = out.take(self.leaf_size(k));
-                    let (mut packs, mut analytic) =
-                        (leaf.packs.iter_mut(), leaf.analytic.iter_mut());
-                    for (aabb, c) in self.leaf(k, leaf.base, &mut packs, &mut analytic) {
+                    let mut leaf = out.take(self.leaf_size(k));
+                    for (aabb, c) in self.leaf(k, &mut leaf) {
                         node.set(slot, &aabb, c);
                         slot += 1;
                     }
@@ -656,16 +650,11 @@ impl Collapse<'_> {
         }
     }
 
-    /// Writes leaf `k`'s pack or two and its analytic primitives (the
-    /// first ones at the global indices `base`) and returns its slots: each
-    /// analytic primitive alone, then a pack slot for its triangles.
-    fn leaf<'p>(
-        &self,
-        k: usize,
-        base: Size,
-        packs: &mut impl Iterator<Item = &'p mut MaybeUninit<TriPack>>,
-        analytic: &mut impl Iterator<Item = &'p mut MaybeUninit<u32>>,
-    ) -> impl Iterator<Item = (Aabb, u32)> {
+    /// Writes leaf `k`'s pack or two and its analytic primitives into
+    /// `out` (exactly its share) and returns its slots: each analytic
+    /// primitive alone, then a pack slot for its triangles.
+    fn leaf(&self, k: usize, out: &mut Out) -> impl Iterator<Item = (Aabb, u32)> {
+        let base = out.base;
         let id = |p: u32| self.ids.map_or(p, |ids| ids[p as usize]);
         let mut under = Vec::new();
         self.prims_under(k, &mut under);
@@ -683,9 +672,9 @@ impl Collapse<'_> {
                     tri_box = tri_box.union(&bp.aabb);
                 }
                 None => {
+                    out.analytic[next_analytic - base.analytic].write(id(p));
                     slots.push((bp.aabb, LEAF | ANALYTIC | next_analytic as u32));
                     next_analytic += 1;
-                    analytic.next().expect("planned").write(id(p));
                 }
             }
         }
@@ -699,8 +688,17 @@ impl Collapse<'_> {
                 LEAF | if two { TWO } else { 0 } | base.packs as u32,
             ));
             let n = if two { half } else { LANES };
-            for (t, ids) in tris.chunks(n).zip(tri_ids.chunks(n)) {
-                packs.next().expect("planned").write(TriPack::new(t, ids));
+            assert_eq!(
+                out.packs.len(),
+                tris.len().div_ceil(n),
+                "a leaf's plan and its packs disagree"
+            );
+            for (pack, (t, ids)) in out
+                .packs
+                .iter_mut()
+                .zip(tris.chunks(n).zip(tri_ids.chunks(n)))
+            {
+                pack.write(TriPack::new(t, ids));
             }
         }
         slots.into_iter()
