@@ -88,55 +88,115 @@ impl Builder {
 
     /// Adds triangles (world space, f64) of shape `shape` as primitives,
     /// after the last, dropping degenerate ones (see [`Builder::emitter`]
-    /// for a shape's light). `facing`, when given, is the normal each
-    /// triangle's winding must agree with; the index triples point into
-    /// `normals` and `uvs`.
+    /// for a shape's light): the `n` triangles `tri(0..n)`. `facing`, when
+    /// given, is the normal each triangle's winding must agree with; the
+    /// index triples point into `normals` and `uvs`.
     fn add_triangles(
         &mut self,
         shape: u32,
-        tris: impl Iterator<Item = ([DVec3; 3], Option<DVec3>, Option<[u32; 3]>)>,
+        n: usize,
+        tri: impl Fn(usize) -> ([DVec3; 3], Option<DVec3>, Option<[u32; 3]>) + Sync,
     ) -> Range<usize> {
-        self.add_triangles_uv(shape, tris.map(|(p, f, n)| (p, f, n, None)))
+        self.add_triangles_uv(shape, n, |i| {
+            let (p, f, normals) = tri(i);
+            (p, f, normals, None)
+        })
     }
 
-    /// Adds the triangles of shape `shape` (those with area in f32);
-    /// returns the range of primitives they took.
-    fn add_triangles_uv(&mut self, shape: u32, tris: impl Iterator<Item = Tri>) -> Range<usize> {
-        let first = self.prims.len();
+    /// Adds the triangles `tri(0..n)` of shape `shape` (those with area in
+    /// f32); returns the range of primitives they took.
+    ///
+    /// A million-triangle mesh is converted on every thread, in chunks, in
+    /// two passes: one counts each chunk's triangles with area and bounds
+    /// its vertices, the other writes each chunk's primitives straight into
+    /// its own share of the lists (where the counts put it). So the result
+    /// is the serial loop's, and each list is written once.
+    fn add_triangles_uv(
+        &mut self,
+        shape: u32,
+        n: usize,
+        tri: impl Fn(usize) -> Tri + Sync,
+    ) -> Range<usize> {
+        use rayon::prelude::*;
+        const CHUNK: usize = 1 << 14;
+        let chunk = |c: usize| c * CHUNK..((c + 1) * CHUNK).min(n);
+        // f32 vertices, or None for a triangle without area in f32 (zero
+        // area, repeated vertices): it can never be hit and takes no part
+        // in light sampling.
+        let with_area = |p: [DVec3; 3]| {
+            let pf = p.map(v3);
+            ((pf[1] - pf[0]).cross(pf[2] - pf[0]).length_squared() != 0.0).then_some(pf)
+        };
+        let counted: Vec<(usize, DVec3, DVec3)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let (mut kept, mut lo, mut hi) = (0, DVec3::INFINITY, DVec3::NEG_INFINITY);
+                for i in chunk(c) {
+                    let p = tri(i).0;
+                    for q in p {
+                        (lo, hi) = (lo.min(q), hi.max(q));
+                    }
+                    kept += with_area(p).is_some() as usize;
+                }
+                (kept, lo, hi)
+            })
+            .collect();
+        let kept: usize = counted.iter().map(|c| c.0).sum();
+        let (first, first_tri) = (self.prims.len(), self.tris.len());
         // Grown once for a whole mesh: a million triangles grown by doubling
         // would be copied about twice over and touch twice the pages.
-        let n = tris.size_hint().0;
-        self.prims.reserve(n);
-        self.tris.reserve(n);
-        for (mut p, facing, mut normals, mut uvs) in tris {
-            let n = (p[1] - p[0]).cross(p[2] - p[0]);
-            if let Some(f) = facing {
-                if n.dot(f) < 0.0 {
-                    p.swap(1, 2);
-                    if let Some(ix) = normals.as_mut() {
-                        ix.swap(1, 2);
-                    }
-                    if let Some(ix) = uvs.as_mut() {
-                        ix.swap(1, 2);
+        self.prims.reserve(kept);
+        self.tris.reserve(kept);
+        let mut shares = Vec::with_capacity(counted.len());
+        let mut prims = &mut self.prims.spare_capacity_mut()[..kept];
+        let mut infos = &mut self.tris.spare_capacity_mut()[..kept];
+        let mut id = first_tri as u32;
+        for (c, &(count, lo, hi)) in counted.iter().enumerate() {
+            (self.lo, self.hi) = (self.lo.min(lo), self.hi.max(hi));
+            let (p, rest) = std::mem::take(&mut prims).split_at_mut(count);
+            prims = rest;
+            let (t, rest) = std::mem::take(&mut infos).split_at_mut(count);
+            infos = rest;
+            shares.push((c, id, p, t));
+            id += count as u32;
+        }
+        shares.into_par_iter().for_each(|(c, id, prims, infos)| {
+            let mut k = 0;
+            for i in chunk(c) {
+                let (mut p, facing, mut normals, mut uvs) = tri(i);
+                let Some(mut pf) = with_area(p) else {
+                    continue;
+                };
+                if let Some(f) = facing {
+                    if (p[1] - p[0]).cross(p[2] - p[0]).dot(f) < 0.0 {
+                        p.swap(1, 2);
+                        pf.swap(1, 2);
+                        if let Some(ix) = normals.as_mut() {
+                            ix.swap(1, 2);
+                        }
+                        if let Some(ix) = uvs.as_mut() {
+                            ix.swap(1, 2);
+                        }
                     }
                 }
+                prims[k].write(Prim::Tri {
+                    p: pf,
+                    tri: id + k as u32,
+                });
+                infos[k].write(TriInfo {
+                    shape,
+                    normals,
+                    uvs,
+                });
+                k += 1;
             }
-            for q in p {
-                self.extend_bounds(q);
-            }
-            let pf = p.map(v3);
-            // Degenerate in f32 (zero area, repeated vertices): it can never
-            // be hit and takes no part in light sampling.
-            if (pf[1] - pf[0]).cross(pf[2] - pf[0]).length_squared() == 0.0 {
-                continue;
-            }
-            let tri = self.tris.len() as u32;
-            self.tris.push(TriInfo {
-                shape,
-                normals,
-                uvs,
-            });
-            self.prims.push(Prim::Tri { p: pf, tri });
+            assert_eq!(k, prims.len(), "a chunk's count and its triangles disagree");
+        });
+        // SAFETY: every share was written whole (the assertion above), and
+        // the shares tile the first `kept` items of the spare capacity.
+        unsafe {
+            self.prims.set_len(first + kept);
+            self.tris.set_len(first_tri + kept);
         }
         first..self.prims.len()
     }
@@ -271,17 +331,16 @@ impl Builder {
                 }
                 let has_n = mesh.normals.is_some();
                 let pos = &mesh.positions;
-                self.add_triangles_uv(
-                    shape,
-                    mesh.triangles.iter().map(|t| {
-                        (
-                            t.map(|i| pos[i as usize]),
-                            None,
-                            has_n.then(|| t.map(|i| nbase + i)),
-                            has_uv.then(|| t.map(|i| ubase + i * stride)),
-                        )
-                    }),
-                );
+                let tris = &mesh.triangles;
+                self.add_triangles_uv(shape, tris.len(), |k| {
+                    let t = tris[k];
+                    (
+                        t.map(|i| pos[i as usize]),
+                        None,
+                        has_n.then(|| t.map(|i| nbase + i)),
+                        has_uv.then(|| t.map(|i| ubase + i * stride)),
+                    )
+                });
             }
             let le = emission.unwrap_or(Vec3::from(gm.emission));
             // The mean the texture and the coverage multiply the emission
@@ -546,14 +605,8 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                 let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
                     .map(|(x, y)| m.transform_point3(DVec3::new(x, y, 0.0)));
                 let f = nm * DVec3::Z;
-                let added = b.add_triangles(
-                    shape,
-                    [
-                        ([c[0], c[1], c[2]], Some(f), None),
-                        ([c[0], c[2], c[3]], Some(f), None),
-                    ]
-                    .into_iter(),
-                );
+                let tris = [[c[0], c[1], c[2]], [c[0], c[2], c[3]]];
+                let added = b.add_triangles(shape, 2, |k| (tris[k], Some(f), None));
                 b.emitter(added, emission)
             }
             ShapeDesc::Cube(_) => {
@@ -573,7 +626,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                         tris.push(([c[0], c[2], c[3]], Some(f), None));
                     }
                 }
-                let added = b.add_triangles(shape, tris.into_iter());
+                let added = b.add_triangles(shape, tris.len(), |k| tris[k]);
                 b.emitter(added, emission)
             }
             ShapeDesc::Mesh(mesh) => {
@@ -585,23 +638,24 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                             .map(|n| v3((nm * DVec3::from_array(*n)).normalize_or_zero())),
                     );
                 }
-                let pos: Vec<DVec3> = mesh
-                    .positions
-                    .iter()
-                    .map(|p| m.transform_point3(DVec3::from_array(*p)))
-                    .collect();
+                let pos: Vec<DVec3> = {
+                    use rayon::prelude::*;
+                    mesh.positions
+                        .par_iter()
+                        .map(|p| m.transform_point3(DVec3::from_array(*p)))
+                        .collect()
+                };
                 let has_normals = mesh.normals.is_some();
-                let added = b.add_triangles(
-                    shape,
-                    mesh.indices.iter().map(|t| {
-                        let ix = has_normals.then(|| [base + t[0], base + t[1], base + t[2]]);
-                        (
-                            [pos[t[0] as usize], pos[t[1] as usize], pos[t[2] as usize]],
-                            None,
-                            ix,
-                        )
-                    }),
-                );
+                let indices = &mesh.indices;
+                let added = b.add_triangles(shape, indices.len(), |k| {
+                    let t = indices[k];
+                    let ix = has_normals.then(|| [base + t[0], base + t[1], base + t[2]]);
+                    (
+                        [pos[t[0] as usize], pos[t[1] as usize], pos[t[2] as usize]],
+                        None,
+                        ix,
+                    )
+                });
                 b.emitter(added, emission)
             }
             ShapeDesc::Sphere(s) => {
