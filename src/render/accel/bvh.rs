@@ -656,11 +656,16 @@ impl Collapse<'_> {
     fn leaf(&self, k: usize, out: &mut Out) -> impl Iterator<Item = (Aabb, u32)> {
         let base = out.base;
         let id = |p: u32| self.ids.map_or(p, |ids| ids[p as usize]);
-        let mut under = Vec::new();
+        let mut under = Vec::with_capacity(2 * LANES);
         self.prims_under(k, &mut under);
-        let mut slots = Vec::new();
-        let mut tris = Vec::new();
-        let mut tri_ids = Vec::new();
+        // The leaf's primitives lie anywhere in the build's list: their
+        // misses overlap when all are asked for at once.
+        for &p in &under {
+            prefetch(&self.prims[p as usize]);
+        }
+        let mut slots = Vec::with_capacity(under.len());
+        let mut tris = Vec::with_capacity(under.len());
+        let mut tri_ids = Vec::with_capacity(under.len());
         let mut tri_box = Aabb::empty();
         let mut next_analytic = base.analytic;
         for &p in &under {
@@ -934,24 +939,10 @@ impl Bvh {
     /// nearest arrive while that one is being searched.
     #[inline(always)]
     fn prefetch(&self, child: u32) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-            let (ptr, size) = if child & LEAF == 0 {
-                let p = self.nodes.as_ptr().wrapping_add(child as usize);
-                (p as *const i8, std::mem::size_of::<Node>())
-            } else if child & ANALYTIC == 0 {
-                let p = self.packs.as_ptr().wrapping_add((child & INDEX) as usize);
-                (p as *const i8, std::mem::size_of::<TriPack>())
-            } else {
-                return;
-            };
-            let mut off = 0;
-            while off < size {
-                // SAFETY: a prefetch never faults, whatever the address.
-                unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr.wrapping_add(off)) };
-                off += 64;
-            }
+        if child & LEAF == 0 {
+            prefetch(self.nodes.as_ptr().wrapping_add(child as usize));
+        } else if child & ANALYTIC == 0 {
+            prefetch(self.packs.as_ptr().wrapping_add((child & INDEX) as usize));
         }
     }
 
@@ -1043,6 +1034,23 @@ impl Stack {
         self.len -= 1;
         // SAFETY: entries below `len` were written by `push`.
         Some(unsafe { self.items[self.len].assume_init() })
+    }
+}
+
+/// Starts fetching the cache lines of the `T` at `item` (any address: a
+/// prefetch never faults).
+#[inline(always)]
+fn prefetch<T>(item: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let ptr = item as *const i8;
+        let mut off = 0;
+        while off < std::mem::size_of::<T>() {
+            // SAFETY: a prefetch never faults, whatever the address.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(ptr.wrapping_add(off)) };
+            off += 64;
+        }
     }
 }
 
