@@ -208,25 +208,33 @@ impl Bvh {
     /// list is taken to be reused: the tree's primitives are compacted in
     /// place rather than copied (a million of them are 70 MB).
     pub fn build(mut prims: Vec<BuildPrim>) -> Self {
-        let tris = prims.iter().filter(|p| p.tri.is_some()).count();
+        // One pass over the list (on every thread: a million primitives are
+        // 80 MB): the triangles, and the box around everything.
+        let (tris, scene) = prims
+            .par_iter()
+            .fold(
+                || (0, Aabb::empty()),
+                |(n, b), p| (n + p.tri.is_some() as usize, b.union(&p.aabb)),
+            )
+            .reduce(|| (0, Aabb::empty()), |a, b| (a.0 + b.0, a.1.union(&b.1)));
         if tris <= FLAT_MAX_TRIANGLES && prims.len() - tris <= FLAT_MAX_ANALYTIC {
             let all: Vec<u32> = (0..prims.len() as u32).collect();
             return Self::flat(&prims, &all);
         }
-        let large = flat_share(&prims);
+        let large = flat_share(&prims, &scene);
         let mut out = Self::flat(&prims, &large);
         if large.is_empty() {
             out.tree(&prims, None);
             return out;
         }
-        // The rest, in order: `large` is sorted.
+        // The rest, in order (`large` is sorted): the runs between the
+        // flat list's primitives, each moved down whole.
         let mut rest = Vec::with_capacity(prims.len() - large.len());
-        let mut flat = large.iter().copied().peekable();
-        for i in 0..prims.len() {
-            if flat.next_if_eq(&(i as u32)).is_none() {
-                prims[rest.len()] = prims[i];
-                rest.push(i as u32);
-            }
+        let mut start = 0;
+        for end in large.iter().map(|&i| i as usize).chain([prims.len()]) {
+            prims.copy_within(start..end, rest.len());
+            rest.extend(start as u32..end as u32);
+            start = end + 1;
         }
         prims.truncate(rest.len());
         out.tree(&prims, Some(&rest));
@@ -338,12 +346,11 @@ impl Bvh {
 /// The triangles of `prims` for the flat list of a scene with a tree: those
 /// a random ray hits with probability at least 1 / [`FLAT_SHARE`], at most
 /// [`FLAT_MAX_TRIANGLES`] of them (the largest), in the order given.
-fn flat_share(prims: &[BuildPrim]) -> Vec<u32> {
-    let scene = prims.iter().fold(Aabb::empty(), |b, p| b.union(&p.aabb));
+fn flat_share(prims: &[BuildPrim], scene: &Aabb) -> Vec<u32> {
     // Both sides' area is |cross|; the box's surface twice its half area.
     let least = 2.0 * scene.half_area() as f64 / FLAT_SHARE;
     let mut large: Vec<(f64, u32)> = prims
-        .iter()
+        .par_iter()
         .enumerate()
         .filter_map(|(i, p)| {
             let [a, b, c] = p.tri?;
@@ -469,7 +476,11 @@ impl Collapse<'_> {
         let n = &self.b2.nodes[k];
         if n.is_leaf() {
             let first = n.first_index as usize;
-            out.extend_from_slice(&self.b2.primitive_indices[first..first + n.prim_count as usize]);
+            // A binary leaf holds one primitive: pushed, not copied by a call.
+            match &self.b2.primitive_indices[first..first + n.prim_count as usize] {
+                [one] => out.push(*one),
+                ids => out.extend_from_slice(ids),
+            }
         } else {
             for c in self.children(k) {
                 self.prims_under(c, out);
