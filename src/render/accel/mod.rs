@@ -22,6 +22,7 @@ use bvh::{BuildPrim, Bvh, Leaf};
 use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// One primitive as the scene builder hands it over.
 #[derive(Clone, Copy, Debug)]
@@ -77,7 +78,7 @@ impl Accel {
     /// Builds the BVH over `prims` (spheres and disks referenced by index).
     pub fn build(prims: Vec<Prim>, spheres: Vec<Sphere>, disks: Vec<Disk>) -> Self {
         let mut slots: Vec<Slot> = prims
-            .iter()
+            .par_iter()
             .map(|p| match *p {
                 Prim::Tri { tri, .. } => Slot::Tri { lane: 0, tri },
                 Prim::Sphere(i) => Slot::Sphere(i),
@@ -105,13 +106,23 @@ impl Accel {
             .collect();
         drop(prims);
         let bvh = Bvh::build(build);
-        for (pack, ids) in bvh.packs.iter().map(|p| &p.ids).enumerate() {
-            for (l, &id) in ids.iter().enumerate() {
-                if let Slot::Tri { lane, .. } = &mut slots[id as usize] {
-                    *lane = (pack * LANES + l) as u32;
-                }
+        // Each triangle's lane, on every thread: a triangle is in one pack
+        // (a pack of fewer repeats its last, whose last lane is kept, as a
+        // walk through the packs in order would keep it).
+        let lanes: Vec<AtomicU32> = (0..slots.len())
+            .into_par_iter()
+            .map(|_| AtomicU32::new(0))
+            .collect();
+        bvh.packs.par_iter().enumerate().for_each(|(pack, p)| {
+            for (l, &id) in p.ids.iter().enumerate() {
+                lanes[id as usize].store((pack * LANES + l) as u32, Ordering::Relaxed);
             }
-        }
+        });
+        slots.par_iter_mut().zip(&lanes).for_each(|(slot, l)| {
+            if let Slot::Tri { lane, .. } = slot {
+                *lane = l.load(Ordering::Relaxed);
+            }
+        });
         Accel {
             bvh: Some(bvh),
             slots,
