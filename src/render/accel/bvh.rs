@@ -694,6 +694,14 @@ impl Collapse<'_> {
                 }
             }
         }
+        // The tree's lengths are set over what the leaves write (see
+        // `Bvh::tree`): a leaf fills exactly its planned share, the packs'
+        // count checked below.
+        assert!(
+            next_analytic - base.analytic == out.analytic.len()
+                && (!tris.is_empty() || out.packs.is_empty()),
+            "a leaf's plan and its primitives disagree"
+        );
         if !tris.is_empty() {
             // More than a pack: two halves of the subtree's order, which
             // keeps neighbours together.
