@@ -6,7 +6,7 @@
 use super::assets::AssetRoot;
 use super::desc::*;
 use super::SceneError;
-use crate::render::accel::{Accel, Prim};
+use crate::render::accel::{Accel, BoxPrims, Prim};
 use crate::render::camera::{Camera, Projection};
 use crate::render::envmap::{EnvMap, MapLight};
 use crate::render::light::{Emitter, Light, Lights};
@@ -73,6 +73,8 @@ struct Builder {
     sphere_shape: Vec<u32>,
     disks: Vec<Disk>,
     disk_shape: Vec<u32>,
+    /// The cubes among the triangles (tested as boxes where they can be).
+    cubes: Vec<BoxPrims>,
     shapes: Vec<Shape>,
     lights: Vec<Light>,
     warnings: Vec<String>,
@@ -581,6 +583,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
         sphere_shape: Vec::new(),
         disks: Vec::new(),
         disk_shape: Vec::new(),
+        cubes: Vec::new(),
         shapes: Vec::new(),
         lights: Vec::new(),
         warnings: Vec::new(),
@@ -611,8 +614,9 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
             }
             ShapeDesc::Cube(_) => {
                 let mut tris = Vec::with_capacity(12);
+                let mut swapped = [false; 6];
                 for axis in 0..3 {
-                    for sign in [-1.0f64, 1.0] {
+                    for (side, sign) in [-1.0f64, 1.0].into_iter().enumerate() {
                         let mut n = DVec3::ZERO;
                         n[axis] = sign;
                         let (u, v) = (
@@ -622,11 +626,20 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
                         let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
                             .map(|(x, y)| m.transform_point3(n + u * x + v * y));
                         let f = nm * n;
+                        // As `add_triangles` winds them (both alike).
+                        swapped[axis * 2 + side] = (c[1] - c[0]).cross(c[2] - c[0]).dot(f) < 0.0;
                         tris.push(([c[0], c[1], c[2]], Some(f), None));
                         tris.push(([c[0], c[2], c[3]], Some(f), None));
                     }
                 }
                 let added = b.add_triangles(shape, tris.len(), |k| tris[k]);
+                if added.len() == 12 {
+                    b.cubes.push(BoxPrims {
+                        to_world: m,
+                        first: added.start as u32,
+                        swapped,
+                    });
+                }
                 b.emitter(added, emission)
             }
             ShapeDesc::Mesh(mesh) => {
@@ -767,7 +780,7 @@ pub fn build_imported(desc: &SceneDesc, mut imports: Imports) -> Result<Scene, S
     };
 
     let lights = Lights::new(b.lights, radius.max(f32::MIN_POSITIVE));
-    let accel = Accel::build(b.prims, b.spheres, b.disks);
+    let accel = Accel::build_with_boxes(b.prims, b.spheres, b.disks, &b.cubes);
     let cutouts = b
         .shapes
         .iter()

@@ -8,16 +8,21 @@
 //!
 //! Every triangle test is the watertight one of Woop, Benthin and Wald
 //! (2013), lane by lane the arithmetic of [`TriRay::intersect`], so no ray
-//! slips through a shared edge or vertex.
+//! slips through a shared edge or vertex. A cube whose twelve triangles are
+//! all in the flat list is tested as one box instead (`boxes`).
 
+pub mod boxes;
 mod bvh;
 mod pack;
 
+pub use boxes::{BoxPrims, FlatBox};
 pub use bvh::WIDTH;
 pub use pack::{TriPack, LANES};
 
 use super::geometry::Ray;
 use super::shape::{Disk, Sphere, TriRay};
+use super::simd::scalar::{Scalar, F1, U1};
+use super::simd::V3;
 use bvh::{BuildPrim, Bvh, Leaf};
 use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
@@ -72,11 +77,26 @@ pub struct Accel {
     slots: Vec<Slot>,
     pub spheres: Vec<Sphere>,
     pub disks: Vec<Disk>,
+    /// The flat list's boxes, tested before its packs, and per flat pack
+    /// the lanes that are their triangles (left out of the pack's tests).
+    boxes: Vec<FlatBox>,
+    boxed: Vec<u8>,
 }
 
 impl Accel {
     /// Builds the BVH over `prims` (spheres and disks referenced by index).
     pub fn build(prims: Vec<Prim>, spheres: Vec<Sphere>, disks: Vec<Disk>) -> Self {
+        Self::build_with_boxes(prims, spheres, disks, &[])
+    }
+
+    /// [`Accel::build`], with the cubes among the triangles: those whose
+    /// twelve triangles all land in the flat list are tested as boxes.
+    pub fn build_with_boxes(
+        prims: Vec<Prim>,
+        spheres: Vec<Sphere>,
+        disks: Vec<Disk>,
+        cubes: &[BoxPrims],
+    ) -> Self {
         let mut slots: Vec<Slot> = prims
             .par_iter()
             .map(|p| match *p {
@@ -91,6 +111,8 @@ impl Accel {
                 slots,
                 spheres,
                 disks,
+                boxes: Vec::new(),
+                boxed: Vec::new(),
             };
         }
         // In parallel: a million of them are 70 MB of fresh memory.
@@ -123,12 +145,28 @@ impl Accel {
                 *lane = l.load(Ordering::Relaxed);
             }
         });
+        let (boxes, boxed) = flat_boxes(&bvh, &slots, cubes);
         Accel {
             bvh: Some(bvh),
             slots,
             spheres,
             disks,
+            boxes,
+            boxed,
         }
+    }
+
+    /// The flat list's boxes (see `boxes`), which its queries test before
+    /// its packs.
+    pub fn flat_boxes(&self) -> &[FlatBox] {
+        &self.boxes
+    }
+
+    /// The lanes of flat pack `pack` that belong to a box (bit per lane):
+    /// its queries leave them out.
+    #[inline(always)]
+    pub fn boxed_lanes(&self, pack: usize) -> u8 {
+        self.boxed.get(pack).copied().unwrap_or(0)
     }
 
     /// What primitive `prim` (an index into the list the accel was built
@@ -241,6 +279,25 @@ impl Accel {
             b2: 0.0,
             word: u32::MAX,
         };
+        if flat {
+            let (o, d) = (lanes(ray.o), lanes(ray.d));
+            for b in &self.boxes {
+                let h = boxes::closest::<Scalar>(b, o, d, F1(best.t));
+                if h.hit.0 {
+                    best = Hit {
+                        t: h.t.0,
+                        prim: b.first + h.k.0,
+                        b1: h.b1.0,
+                        b2: h.b2.0,
+                        word: h.word.0,
+                    };
+                }
+            }
+        }
+        let ray = &Ray {
+            t_max: best.t,
+            ..*ray
+        };
         let leaf = |leaf, t_max| self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best);
         if flat {
             bvh.closest(ray, leaf);
@@ -267,7 +324,9 @@ impl Accel {
                 let mut found = None;
                 for pack in first..first + count {
                     let t_max = found.unwrap_or(t_max);
-                    let lanes = bvh.packs[pack].test(tr, t_max);
+                    let mut lanes = bvh.packs[pack].test(tr, t_max);
+                    let boxed = self.boxed_lanes(pack) as u32;
+                    (lanes.hits, lanes.on_edge) = (lanes.hits & !boxed, lanes.on_edge & !boxed);
                     let ids = &bvh.packs[pack].ids;
                     let mut hits = lanes.hits;
                     while hits != 0 {
@@ -333,6 +392,16 @@ impl Accel {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
+        let (o, d) = (lanes(ray.o), lanes(ray.d));
+        let skip_id = U1(skip.unwrap_or(u32::MAX));
+        let t_max = F1(ray.t_max);
+        if self
+            .boxes
+            .iter()
+            .any(|b| boxes::blocks::<Scalar>(b, o, d, t_max, skip_id).0)
+        {
+            return true;
+        }
         let tr = TriRay::new(ray);
         bvh.any(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip))
     }
@@ -353,7 +422,9 @@ impl Accel {
     fn blocks(&self, bvh: &Bvh, tr: &TriRay, ray: &Ray, leaf: Leaf, skip: Option<u32>) -> bool {
         match leaf {
             Leaf::Packs(first, count) => (first..first + count).any(|pack| {
-                let lanes = bvh.packs[pack].test(tr, ray.t_max);
+                let mut lanes = bvh.packs[pack].test(tr, ray.t_max);
+                let boxed = self.boxed_lanes(pack) as u32;
+                (lanes.hits, lanes.on_edge) = (lanes.hits & !boxed, lanes.on_edge & !boxed);
                 let ids = &bvh.packs[pack].ids;
                 // The skipped primitive may fill several lanes (a pack
                 // repeats its last triangle); only hits are checked for it.
@@ -434,6 +505,44 @@ pub struct AccelStats {
     /// at random: every flat pack, then Σ over the tree's nodes and leaves
     /// of their area over the box's.
     pub sah_cost: f64,
+}
+
+/// A point or direction as one lane.
+#[inline(always)]
+fn lanes(v: Vec3) -> V3<F1> {
+    V3::new(F1(v.x), F1(v.y), F1(v.z))
+}
+
+/// The boxes of `cubes` whose twelve triangles are all in the flat list,
+/// and per flat pack the lanes holding their triangles (a pack of fewer
+/// than eight repeats its last in the spare lanes: those too).
+fn flat_boxes(bvh: &Bvh, slots: &[Slot], cubes: &[BoxPrims]) -> (Vec<FlatBox>, Vec<u8>) {
+    let flat = bvh.flat_len();
+    let boxes: Vec<FlatBox> = cubes
+        .iter()
+        .filter_map(|c| {
+            let mut lanes = [0u32; 12];
+            for (k, lane) in lanes.iter_mut().enumerate() {
+                match slots.get(c.first as usize + k)? {
+                    Slot::Tri { lane: l, .. } if (*l as usize) < flat * LANES => *lane = *l,
+                    _ => return None,
+                }
+            }
+            FlatBox::new(c, lanes)
+        })
+        .collect();
+    if boxes.is_empty() {
+        return (boxes, Vec::new());
+    }
+    let mut boxed = vec![0u8; flat];
+    for (pack, mask) in boxed.iter_mut().enumerate() {
+        for (l, &id) in bvh.packs[pack].ids.iter().enumerate() {
+            if boxes.iter().any(|b| id.wrapping_sub(b.first) < 12) {
+                *mask |= 1 << l;
+            }
+        }
+    }
+    (boxes, boxed)
 }
 
 /// Words (f32 or u32) in a pack: nine coordinates and the id, a lane each.

@@ -28,8 +28,11 @@
 //! pair finds what the two tests find. A lane can be inside both only where
 //! the pair is folded (its projections overlap) or seen edge-on; then the
 //! two triangles are tested one after the other instead.
+//!
+//! The list's boxes (cubes, see `accel::boxes`) are tested first, each as
+//! one box, and their triangles are left out of the packs' tests.
 
-use crate::render::accel::{word_of, TriPack, LANES};
+use crate::render::accel::{boxes, word_of, FlatBox, TriPack, LANES};
 use crate::render::geometry::{gamma, Ray};
 use crate::render::shape::TriRay;
 use crate::render::simd::{Float, Mask, Simd, Uint, V3};
@@ -41,6 +44,7 @@ use glam::Vec3;
 pub(super) struct FlatList<'a> {
     packs: &'a [TriPack],
     layout: Vec<Layout>,
+    boxes: &'a [FlatBox],
     /// Each lane's vertices, (x, y, z, 0) each: pack · 8 + lane.
     verts: Vec<[[f32; 4]; 3]>,
     /// The box around every vertex, (x, y, z, 0): what bounds the error of
@@ -55,6 +59,8 @@ struct Layout {
     /// Lanes holding triangles of their own (a pack of fewer repeats its
     /// last triangle, whose second test would find nothing new).
     lanes: u8,
+    /// Lanes whose triangles are a box's (bit per lane): not tested.
+    boxed: u8,
     /// Bit l: lanes l and l + 1 are triangles (a, b, c) and (a, c, d), in
     /// this order or (`swapped`, bit l) the other.
     pairs: u8,
@@ -78,18 +84,26 @@ impl Layout {
 }
 
 impl<'a> FlatList<'a> {
-    pub fn new(packs: &'a [TriPack]) -> Self {
+    /// The list of `packs`, whose lanes `boxed(pack)` are the triangles of
+    /// `boxes`.
+    pub fn new(packs: &'a [TriPack], boxed: impl Fn(usize) -> u8, boxes: &'a [FlatBox]) -> Self {
         let same =
             |p: Vec3, q: Vec3| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits);
         let layout = packs
             .iter()
-            .map(|pack| {
+            .enumerate()
+            .map(|(k, pack)| {
                 let lanes = (1..LANES)
                     .find(|&l| pack.ids[l] == pack.ids[l - 1])
                     .unwrap_or(LANES);
+                let boxed = boxed(k);
                 let (mut pairs, mut swapped) = (0u8, 0u8);
                 let mut l = 0;
                 while l + 1 < lanes {
+                    if boxed & (3 << l) != 0 {
+                        l += 1;
+                        continue;
+                    }
                     let (t1, t2) = (pack.triangle(l), pack.triangle(l + 1));
                     let shared = same(t1[0], t2[0]);
                     if shared && same(t1[2], t2[1]) {
@@ -105,6 +119,7 @@ impl<'a> FlatList<'a> {
                 }
                 Layout {
                     lanes: lanes as u8,
+                    boxed,
                     pairs,
                     swapped,
                 }
@@ -123,6 +138,7 @@ impl<'a> FlatList<'a> {
         FlatList {
             packs,
             layout,
+            boxes,
             verts,
             lo,
             hi,
@@ -134,8 +150,9 @@ impl<'a> FlatList<'a> {
     #[cfg(test)]
     pub fn walk(&self) -> (u32, u32, u32) {
         self.layout.iter().fold((0, 0, 0), |(l, p, s), x| {
+            let own = (1u32 << x.lanes) - 1;
             (
-                l + x.lanes as u32,
+                l + (own & !x.boxed as u32).count_ones(),
                 p + x.pairs.count_ones(),
                 s + x.swapped.count_ones(),
             )
@@ -571,6 +588,16 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
     // The best hit's edge functions: its barycentrics are v / det, w / det
     // (an edge hit's are stored with det = 1, exactly themselves).
     let (mut bv, mut bw, mut bdet) = (S::F::zero(), S::F::zero(), S::F::splat(1.0));
+    for b in list.boxes {
+        let h = boxes::closest::<S>(b, o, d, best_t);
+        let hit = h.hit & active;
+        best_t = S::F::select(hit, h.t, best_t);
+        word = S::U::select(hit, h.word, word);
+        // Barycentrics themselves: det 1.
+        bv = S::F::select(hit, h.b1, bv);
+        bw = S::F::select(hit, h.b2, bw);
+        bdet = S::F::select(hit, S::F::splat(1.0), bdet);
+    }
     for (k, ((pack, layout), verts)) in list
         .packs
         .iter()
@@ -583,6 +610,10 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
+            if layout.boxed & (1 << l) != 0 {
+                l += 1;
+                continue;
+            }
             let (x, at) = if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, best_t) {
                 edges[i] = (y.on_edge[0] & active).bits();
                 edges[j] = (y.on_edge[1] & active).bits();
@@ -669,6 +700,9 @@ pub(super) fn occluded<S: Simd>(
     let r = Sheared::<S>::new(list, o, d);
     let one = S::F::splat(1.0);
     let mut blocked = S::M::splat(false);
+    for b in list.boxes {
+        blocked = blocked | (boxes::blocks::<S>(b, o, d, one, skip) & active);
+    }
     for ((pack, layout), verts) in list
         .packs
         .iter()
@@ -684,6 +718,10 @@ pub(super) fn occluded<S: Simd>(
         let lanes = layout.lanes as usize;
         let mut l = 0;
         while l < lanes {
+            if layout.boxed & (1 << l) != 0 {
+                l += 1;
+                continue;
+            }
             if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, one) {
                 let other1 = !skip.eq(S::U::splat(pack.ids[i]));
                 let other2 = !skip.eq(S::U::splat(pack.ids[j]));
@@ -755,7 +793,7 @@ mod tests {
                 .zip(ids.chunks(LANES))
                 .map(|(t, i)| TriPack::new(t, i))
                 .collect();
-            let list = FlatList::new(&packs);
+            let list = FlatList::new(&packs, |_| 0, &[]);
             for i in 0..2000 {
                 // From inside the box, from a vertex, and from far away.
                 let o = match i % 3 {

@@ -247,7 +247,10 @@ impl<'a> PacketScene<'a> {
             sampler_seed: lane_seed(settings),
             flat: Some(scene.accel.flat_packs()?)
                 .filter(|p| !p.is_empty())
-                .map(flat::FlatList::new),
+                .map(|p| {
+                    let accel = &scene.accel;
+                    flat::FlatList::new(p, |k| accel.boxed_lanes(k), accel.flat_boxes())
+                }),
             tree: scene.accel.tree_bounds().map(|(lo, hi)| Bounds { lo, hi }),
             prim_shape: ShapeOf::new(prim_shape),
             albedo: f3(albedo),
@@ -982,20 +985,32 @@ mod tests {
         renders_the_scalar_loops_image(&flat);
     }
 
+    /// The flat list of `scene` as the packet loop walks it, with its
+    /// boxes or (`boxes` false) with every triangle tested.
+    fn flat_list(scene: &crate::render::Scene, boxes: bool) -> super::flat::FlatList<'_> {
+        let (accel, packs) = (&scene.accel, scene.accel.flat_packs().unwrap());
+        if boxes {
+            super::flat::FlatList::new(packs, |k| accel.boxed_lanes(k), accel.flat_boxes())
+        } else {
+            super::flat::FlatList::new(packs, |_| 0, &[])
+        }
+    }
+
     /// A quad's and a cube face's two triangles are walked as pairs (a
     /// cube's lower faces have theirs the other way round); so are a
-    /// pack's spare lanes skipped.
+    /// pack's spare lanes skipped. With the cubes as boxes, only the
+    /// walls' triangles are walked.
     #[test]
     fn the_cornell_boxs_triangles_are_walked_as_pairs() {
         let scene = build(bundled("cornell-box").expect("bundled scene"));
-        let list = super::flat::FlatList::new(scene.accel.flat_packs().unwrap());
-        assert_eq!(list.walk(), (36, 18, 6));
+        assert_eq!(flat_list(&scene, false).walk(), (36, 18, 6));
+        assert_eq!(scene.accel.flat_boxes().len(), 2);
+        assert_eq!(flat_list(&scene, true).walk(), (12, 6, 0));
         // One triangle ahead of them shifts the pairs by a lane, and puts
         // four across packs (triangles 7 and 8, 15 and 16, ...: quads 3, 7,
         // 11 and 15, none of them a lower face).
         let shifted = build(&with_a_triangle_first(bundled("cornell-box").unwrap()));
-        let list = super::flat::FlatList::new(shifted.accel.flat_packs().unwrap());
-        assert_eq!(list.walk(), (37, 14, 6));
+        assert_eq!(flat_list(&shifted, false).walk(), (37, 14, 6));
     }
 
     /// The Cornell box with a small triangle added in front of its shapes.
@@ -1033,8 +1048,16 @@ mod tests {
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_of_a_folded_pair() {
         let scene = build(&with_a_folded_pair());
-        let list = super::flat::FlatList::new(scene.accel.flat_packs().unwrap());
-        assert_eq!(list.walk().1, 19, "the folded triangles are a pair");
+        assert_eq!(
+            flat_list(&scene, false).walk().1,
+            19,
+            "the folded triangles are a pair"
+        );
+        assert_eq!(
+            flat_list(&scene, true).walk().1,
+            7,
+            "the folded triangles are a pair"
+        );
         renders_the_scalar_loops_image(&scene);
     }
 
