@@ -50,10 +50,15 @@ impl Queue {
         }
     }
 
-    /// Drops the `count` oldest entries.
+    /// Drops the `count` (at most a vector, 16) oldest entries.
     #[inline(always)]
     fn drop_front(&mut self, count: usize) {
-        let rest = count..self.len;
+        assert!(count <= 16 && count <= self.len);
+        // What remains is under a vector: a copy of a fixed sixteen
+        // entries moves it (and whatever lies past it) in a few vector
+        // moves, where a copy of its own length was a call per array.
+        const KEEP: usize = QUEUE - 16;
+        let rest = count..count + KEEP;
         for a in self.o.iter_mut().chain(&mut self.d).chain(&mut self.add) {
             a.copy_within(rest.clone(), 0);
         }
