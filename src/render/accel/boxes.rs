@@ -105,11 +105,15 @@ struct Slabs<S: Simd> {
     t_far: S::F,
     dt_near: S::F,
     dt_far: S::F,
-    /// The axis each was on (0 where `is0`, 1 where `is1`, else 2).
+    /// The axis each was on (0 where `is0`, 1 where `is1`, else 2), and
+    /// whether on its + side: entered on the side the ray comes from, left
+    /// on the one it goes to.
     near0: S::M,
     near1: S::M,
     far0: S::M,
     far1: S::M,
+    near_pos: S::M,
+    far_pos: S::M,
 }
 
 /// Row `r` of a 3 × 3 matrix applied to each lane's `v`: plain products
@@ -164,6 +168,9 @@ fn slabs<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>) -> Slabs<S> {
     let near1 = !near0 & near[1].eq(t_near);
     let far0 = far[0].eq(t_far);
     let far1 = !far0 & far[1].eq(t_far);
+    let dl3 = [dl.x, dl.y, dl.z];
+    let near_pos = pick::<S>(dl3, near0, near1).lt(S::F::zero());
+    let far_pos = pick::<S>(dl3, far0, far1).gt(S::F::zero());
     Slabs {
         o: ol,
         d: dl,
@@ -175,6 +182,8 @@ fn slabs<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>) -> Slabs<S> {
         near1,
         far0,
         far1,
+        near_pos,
+        far_pos,
     }
 }
 
@@ -275,9 +284,7 @@ pub fn closest<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F) -> B
     }
     let is0 = either::<S>(entry, s.near0, s.far0);
     let is1 = either::<S>(entry, s.near1, s.far1);
-    // Entered on the side the ray comes from, left on the one it goes to.
-    let da = pick::<S>([s.d.x, s.d.y, s.d.z], is0, is1);
-    let pos = either::<S>(entry, da.lt(zero), da.gt(zero));
+    let pos = either::<S>(entry, s.near_pos, s.far_pos);
     let (k, b1, b2) = face::<S>(b, &s, t, is0, is1, pos);
     out.word = lookup::<S>(&b.words, k);
     (out.k, out.b1, out.b2) = (k, b1, b2);
@@ -301,15 +308,8 @@ pub fn blocks<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F, skip:
     if (own & (entry | exit)).none() {
         return entry | exit;
     }
-    let zero = S::F::zero();
-    let (kn, _, _) = face::<S>(b, &s, s.t_near, s.near0, s.near1, {
-        let da = pick::<S>([s.d.x, s.d.y, s.d.z], s.near0, s.near1);
-        da.lt(zero)
-    });
-    let (kf, _, _) = face::<S>(b, &s, s.t_far, s.far0, s.far1, {
-        let da = pick::<S>([s.d.x, s.d.y, s.d.z], s.far0, s.far1);
-        da.gt(zero)
-    });
+    let (kn, _, _) = face::<S>(b, &s, s.t_near, s.near0, s.near1, s.near_pos);
+    let (kf, _, _) = face::<S>(b, &s, s.t_far, s.far0, s.far1, s.far_pos);
     (entry & !(first + kn).eq(skip)) | (exit & !(first + kf).eq(skip))
 }
 
@@ -354,10 +354,6 @@ mod tests {
             swapped,
         };
         (tris, p)
-    }
-
-    fn v(a: Vec3) -> V3<F1> {
-        V3::new(F1(a.x), F1(a.y), F1(a.z))
     }
 
     /// At every scale and far from the origin, a ray's box hit is where its
@@ -405,7 +401,7 @@ mod tests {
                         best = Some((th, k, b1, b2));
                     }
                 }
-                let h = closest::<Scalar>(&b, v(o), v(d), F1(f32::INFINITY));
+                let h = closest::<Scalar>(&b, V3::splat(o), V3::splat(d), F1(f32::INFINITY));
                 let got = h.hit.0.then_some((h.t.0, h.k.0 as usize, h.b1.0, h.b2.0));
                 // Far from the origin, the vertices' rounding.
                 let far = f32::EPSILON * 16.0 * o.abs().max_element();
@@ -472,7 +468,7 @@ mod tests {
                 let c = Vec3::new(offset as f32, -offset as f32, 0.5 * offset as f32);
                 let o = r(&mut rng) * (4.0 * scale as f32) + c;
                 let d = (c + r(&mut rng) * (0.3 * scale as f32) - o).normalize_or(Vec3::X);
-                let h = closest::<Scalar>(&b, v(o), v(d), F1(f32::INFINITY));
+                let h = closest::<Scalar>(&b, V3::splat(o), V3::splat(d), F1(f32::INFINITY));
                 if !h.hit.0 {
                     continue;
                 }
@@ -496,7 +492,8 @@ mod tests {
                         (r(&mut rng) + outward * 1.8).normalize()
                     };
                     let so = crate::render::geometry::spawn_origin(pos, p_err, ng, w);
-                    let again = closest::<Scalar>(&b, v(so), v(w), F1(f32::INFINITY));
+                    let again =
+                        closest::<Scalar>(&b, V3::splat(so), V3::splat(w), F1(f32::INFINITY));
                     if inward {
                         // Far from the origin, the offset of a point within
                         // rounding of an edge can leave through the next
@@ -516,8 +513,13 @@ mod tests {
                             "outward ray hit the box at {} (scale {scale})",
                             again.t.0
                         );
-                        let blocked =
-                            blocks::<Scalar>(&b, v(so), v(w * scale as f32), F1(1.0), U1(u32::MAX));
+                        let blocked = blocks::<Scalar>(
+                            &b,
+                            V3::splat(so),
+                            V3::splat(w * scale as f32),
+                            F1(1.0),
+                            U1(u32::MAX),
+                        );
                         assert!(!blocked.0, "outward shadow ray blocked (scale {scale})");
                         out += 1;
                     }

@@ -280,7 +280,7 @@ impl Accel {
             word: u32::MAX,
         };
         if flat {
-            let (o, d) = (lanes(ray.o), lanes(ray.d));
+            let (o, d) = (V3::splat(ray.o), V3::splat(ray.d));
             for b in &self.boxes {
                 let h = boxes::closest::<Scalar>(b, o, d, F1(best.t));
                 if h.hit.0 {
@@ -392,7 +392,7 @@ impl Accel {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
-        let (o, d) = (lanes(ray.o), lanes(ray.d));
+        let (o, d) = (V3::splat(ray.o), V3::splat(ray.d));
         let skip_id = U1(skip.unwrap_or(u32::MAX));
         let t_max = F1(ray.t_max);
         if self
@@ -505,12 +505,6 @@ pub struct AccelStats {
     /// at random: every flat pack, then Σ over the tree's nodes and leaves
     /// of their area over the box's.
     pub sah_cost: f64,
-}
-
-/// A point or direction as one lane.
-#[inline(always)]
-fn lanes(v: Vec3) -> V3<F1> {
-    V3::new(F1(v.x), F1(v.y), F1(v.z))
 }
 
 /// The boxes of `cubes` whose twelve triangles are all in the flat list,
