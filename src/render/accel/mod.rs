@@ -14,13 +14,16 @@
 pub mod boxes;
 mod bvh;
 mod pack;
+pub mod planes;
 
 pub use boxes::{BoxPrims, FlatBox};
 pub use bvh::WIDTH;
-pub use pack::{TriPack, LANES};
+pub use pack::{Pairs, TriPack, LANES};
+pub use planes::PlanePack;
 
 use super::geometry::Ray;
 use super::shape::{Disk, Sphere, TriRay};
+use super::simd::avx2::F8;
 use super::simd::scalar::{Scalar, F1, U1};
 use super::simd::V3;
 use bvh::{BuildPrim, Bvh, Leaf};
@@ -81,6 +84,9 @@ pub struct Accel {
     /// the lanes that are their triangles (left out of the pack's tests).
     boxes: Vec<FlatBox>,
     boxed: Vec<u8>,
+    /// Per flat pack, the slabs of its groups, which clear shadow segments
+    /// that stay on one side of them (see `planes`).
+    planes: Vec<PlanePack>,
 }
 
 impl Accel {
@@ -113,6 +119,7 @@ impl Accel {
                 disks,
                 boxes: Vec::new(),
                 boxed: Vec::new(),
+                planes: Vec::new(),
             };
         }
         // In parallel: a million of them are 70 MB of fresh memory.
@@ -146,6 +153,14 @@ impl Accel {
             }
         });
         let (boxes, boxed) = flat_boxes(&bvh, &slots, cubes);
+        let planes = bvh.packs[..bvh.flat_len()]
+            .iter()
+            .enumerate()
+            .map(|(k, pack)| {
+                let boxed = boxed.get(k).copied().unwrap_or(0);
+                PlanePack::new(pack, pack.pairs(boxed))
+            })
+            .collect();
         Accel {
             bvh: Some(bvh),
             slots,
@@ -153,6 +168,7 @@ impl Accel {
             disks,
             boxes,
             boxed,
+            planes,
         }
     }
 
@@ -160,6 +176,11 @@ impl Accel {
     /// its packs.
     pub fn flat_boxes(&self) -> &[FlatBox] {
         &self.boxes
+    }
+
+    /// The slabs of the flat packs' groups (see `planes`), pack by pack.
+    pub fn flat_planes(&self) -> &[PlanePack] {
+        &self.planes
     }
 
     /// The lanes of flat pack `pack` that belong to a box (bit per lane):
@@ -403,7 +424,15 @@ impl Accel {
             return true;
         }
         let tr = TriRay::new(ray);
-        bvh.any(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip))
+        // A segment's ends, for the flat list's slabs (a ray without an end
+        // is cleared of none).
+        let seg = ray
+            .t_max
+            .is_finite()
+            .then(|| planes::Segment::<F8>::new(V3::splat(ray.o), V3::splat(ray.d * ray.t_max)));
+        bvh.any(ray, |leaf| {
+            self.blocks(bvh, &tr, ray, leaf, skip, seg.as_ref())
+        })
     }
 
     /// [`Accel::occluded`] by the tree alone, past the flat list (see
@@ -414,17 +443,33 @@ impl Accel {
             return false;
         };
         let tr = TriRay::new(ray);
-        bvh.any_in_tree(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip))
+        bvh.any_in_tree(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip, None))
     }
 
-    /// Whether something in `leaf` but `skip` blocks the ray.
+    /// Whether something in `leaf` but `skip` blocks the ray, whose ends
+    /// are `seg` if it has an end.
     #[inline(always)]
-    fn blocks(&self, bvh: &Bvh, tr: &TriRay, ray: &Ray, leaf: Leaf, skip: Option<u32>) -> bool {
+    fn blocks(
+        &self,
+        bvh: &Bvh,
+        tr: &TriRay,
+        ray: &Ray,
+        leaf: Leaf,
+        skip: Option<u32>,
+        seg: Option<&planes::Segment<F8>>,
+    ) -> bool {
         match leaf {
             Leaf::Packs(first, count) => (first..first + count).any(|pack| {
+                // Lanes left out: a box's, and those a slab clears.
+                let mut out = self.boxed_lanes(pack) as u32;
+                if let (Some(seg), Some(planes)) = (seg, self.planes.get(pack)) {
+                    out |= planes.clear8(seg);
+                }
+                if out == (1 << LANES) - 1 {
+                    return false;
+                }
                 let mut lanes = bvh.packs[pack].test(tr, ray.t_max);
-                let boxed = self.boxed_lanes(pack) as u32;
-                (lanes.hits, lanes.on_edge) = (lanes.hits & !boxed, lanes.on_edge & !boxed);
+                (lanes.hits, lanes.on_edge) = (lanes.hits & !out, lanes.on_edge & !out);
                 let ids = &bvh.packs[pack].ids;
                 // The skipped primitive may fill several lanes (a pack
                 // repeats its last triangle); only hits are checked for it.

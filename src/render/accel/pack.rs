@@ -22,6 +22,33 @@ pub struct TriPack {
     pub ids: [u32; LANES],
 }
 
+/// How a pack's lanes group ([`TriPack::pairs`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Pairs {
+    /// Lanes holding triangles of their own: the first `lanes`.
+    pub lanes: u8,
+    /// Bit l: lanes l and l + 1 are triangles (a, b, c) and (a, c, d), in
+    /// this order or (`swapped`, bit l) the other.
+    pub pairs: u8,
+    pub swapped: u8,
+}
+
+impl Pairs {
+    /// The lanes of the group lane `l` starts: (a, b, c)'s and (a, c, d)'s
+    /// if it starts a pair.
+    #[inline(always)]
+    pub fn pair(self, l: usize) -> Option<(usize, usize)> {
+        if self.pairs & (1 << l) == 0 {
+            return None;
+        }
+        Some(if self.swapped & (1 << l) != 0 {
+            (l + 1, l)
+        } else {
+            (l, l + 1)
+        })
+    }
+}
+
 /// What one pack test found, per lane.
 pub struct LaneHits {
     /// Lanes hit with 0 < t < t_max.
@@ -60,6 +87,44 @@ impl TriPack {
             let [x, y, z] = vtx.map(|c| c.as_array()[l]);
             Vec3::new(x, y, z)
         })
+    }
+
+    /// How the pack's lanes group: the lanes holding triangles of their own
+    /// (a pack of fewer repeats its last triangle in the rest), and which
+    /// neighbouring lanes, none of them in `skip`, are two triangles
+    /// (a, b, c), (a, c, d) sharing the edge a–c (a quad, a cube's face, a
+    /// fan). Lanes are paired first come, first paired, each at most once.
+    pub fn pairs(&self, skip: u8) -> Pairs {
+        let same =
+            |p: Vec3, q: Vec3| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits);
+        let lanes = (1..LANES)
+            .find(|&l| self.ids[l] == self.ids[l - 1])
+            .unwrap_or(LANES);
+        let mut out = Pairs {
+            lanes: lanes as u8,
+            pairs: 0,
+            swapped: 0,
+        };
+        let mut l = 0;
+        while l + 1 < lanes {
+            if skip & (3 << l) != 0 {
+                l += 1;
+                continue;
+            }
+            let (t1, t2) = (self.triangle(l), self.triangle(l + 1));
+            let shared = same(t1[0], t2[0]);
+            if shared && same(t1[2], t2[1]) {
+                out.pairs |= 1 << l;
+            } else if shared && same(t1[1], t2[2]) {
+                out.pairs |= 1 << l;
+                out.swapped |= 1 << l;
+            } else {
+                l += 1;
+                continue;
+            }
+            l += 2;
+        }
+        out
     }
 
     /// The watertight test of every lane against one ray.

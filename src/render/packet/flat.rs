@@ -32,7 +32,8 @@
 //! The list's boxes (cubes, see `accel::boxes`) are tested first, each as
 //! one box, and their triangles are left out of the packs' tests.
 
-use crate::render::accel::{boxes, word_of, FlatBox, TriPack, LANES};
+use crate::render::accel::planes::Segment;
+use crate::render::accel::{boxes, word_of, FlatBox, Pairs, PlanePack, TriPack, LANES};
 use crate::render::geometry::{gamma, Ray};
 use crate::render::shape::TriRay;
 use crate::render::simd::{Float, Mask, Simd, Uint, V3};
@@ -45,6 +46,9 @@ pub(super) struct FlatList<'a> {
     packs: &'a [TriPack],
     layout: Vec<Layout>,
     boxes: &'a [FlatBox],
+    /// Per pack, its groups' slabs, which clear shadow segments (none:
+    /// every segment is tested).
+    planes: &'a [PlanePack],
     /// Each lane's vertices, (x, y, z, 0) each: pack · 8 + lane.
     verts: Vec<[[f32; 4]; 3]>,
     /// The box around every vertex, (x, y, z, 0): what bounds the error of
@@ -56,72 +60,29 @@ pub(super) struct FlatList<'a> {
 /// How one pack is walked.
 #[derive(Clone, Copy, Debug)]
 struct Layout {
-    /// Lanes holding triangles of their own (a pack of fewer repeats its
-    /// last triangle, whose second test would find nothing new).
-    lanes: u8,
+    /// Its lanes of their own and its pairs.
+    group: Pairs,
     /// Lanes whose triangles are a box's (bit per lane): not tested.
     boxed: u8,
-    /// Bit l: lanes l and l + 1 are triangles (a, b, c) and (a, c, d), in
-    /// this order or (`swapped`, bit l) the other.
-    pairs: u8,
-    swapped: u8,
-}
-
-impl Layout {
-    /// Whether lane `l` starts a pair, and if so its lanes: (a, b, c)'s
-    /// and (a, c, d)'s.
-    #[inline(always)]
-    fn pair(self, l: usize) -> Option<(usize, usize)> {
-        if self.pairs & (1 << l) == 0 {
-            return None;
-        }
-        Some(if self.swapped & (1 << l) != 0 {
-            (l + 1, l)
-        } else {
-            (l, l + 1)
-        })
-    }
 }
 
 impl<'a> FlatList<'a> {
     /// The list of `packs`, whose lanes `boxed(pack)` are the triangles of
-    /// `boxes`.
-    pub fn new(packs: &'a [TriPack], boxed: impl Fn(usize) -> u8, boxes: &'a [FlatBox]) -> Self {
-        let same =
-            |p: Vec3, q: Vec3| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits);
+    /// `boxes`, and whose groups' slabs are `planes` (or none).
+    pub fn new(
+        packs: &'a [TriPack],
+        boxed: impl Fn(usize) -> u8,
+        boxes: &'a [FlatBox],
+        planes: &'a [PlanePack],
+    ) -> Self {
         let layout = packs
             .iter()
             .enumerate()
             .map(|(k, pack)| {
-                let lanes = (1..LANES)
-                    .find(|&l| pack.ids[l] == pack.ids[l - 1])
-                    .unwrap_or(LANES);
                 let boxed = boxed(k);
-                let (mut pairs, mut swapped) = (0u8, 0u8);
-                let mut l = 0;
-                while l + 1 < lanes {
-                    if boxed & (3 << l) != 0 {
-                        l += 1;
-                        continue;
-                    }
-                    let (t1, t2) = (pack.triangle(l), pack.triangle(l + 1));
-                    let shared = same(t1[0], t2[0]);
-                    if shared && same(t1[2], t2[1]) {
-                        pairs |= 1 << l;
-                    } else if shared && same(t1[1], t2[2]) {
-                        pairs |= 1 << l;
-                        swapped |= 1 << l;
-                    } else {
-                        l += 1;
-                        continue;
-                    }
-                    l += 2;
-                }
                 Layout {
-                    lanes: lanes as u8,
+                    group: pack.pairs(boxed),
                     boxed,
-                    pairs,
-                    swapped,
                 }
             })
             .collect();
@@ -139,6 +100,7 @@ impl<'a> FlatList<'a> {
             packs,
             layout,
             boxes,
+            planes,
             verts,
             lo,
             hi,
@@ -150,11 +112,11 @@ impl<'a> FlatList<'a> {
     #[cfg(test)]
     pub fn walk(&self) -> (u32, u32, u32) {
         self.layout.iter().fold((0, 0, 0), |(l, p, s), x| {
-            let own = (1u32 << x.lanes) - 1;
+            let own = (1u32 << x.group.lanes) - 1;
             (
                 l + (own & !x.boxed as u32).count_ones(),
-                p + x.pairs.count_ones(),
-                s + x.swapped.count_ones(),
+                p + x.group.pairs.count_ones(),
+                s + x.group.swapped.count_ones(),
             )
         })
     }
@@ -503,7 +465,7 @@ fn pair_at<S: Simd>(
     l: usize,
     t_max: S::F,
 ) -> Option<(usize, usize, PairTested<S>)> {
-    let (i, j) = layout.pair(l)?;
+    let (i, j) = layout.group.pair(l)?;
     let y = test_pair::<S>(r, &verts[i], &verts[j], t_max);
     y.both.none().then_some((i, j, y))
 }
@@ -607,7 +569,7 @@ pub(super) fn closest<S: Simd>(list: &FlatList, o: V3<S::F>, d: V3<S::F>, active
     {
         let mut edges = [0u32; LANES];
         let mut any_edge = 0u32;
-        let lanes = layout.lanes as usize;
+        let lanes = layout.group.lanes as usize;
         let mut l = 0;
         while l < lanes {
             if layout.boxed & (1 << l) != 0 {
@@ -698,28 +660,40 @@ pub(super) fn occluded<S: Simd>(
     active: S::M,
 ) -> S::M {
     let r = Sheared::<S>::new(list, o, d);
+    let seg = Segment::new(o, d);
     let one = S::F::splat(1.0);
     let mut blocked = S::M::splat(false);
     for b in list.boxes {
         blocked = blocked | (boxes::blocks::<S>(b, o, d, one, skip) & active);
     }
-    for ((pack, layout), verts) in list
+    for (k, ((pack, layout), verts)) in list
         .packs
         .iter()
         .zip(&list.layout)
         .zip(list.verts.chunks_exact(LANES))
+        .enumerate()
     {
-        let open = active.and_not(blocked);
-        if open.none() {
+        let unblocked = active.and_not(blocked);
+        if unblocked.none() {
             break;
         }
         let mut edges = [0u32; LANES];
         let mut any_edge = 0u32;
-        let lanes = layout.lanes as usize;
+        let lanes = layout.group.lanes as usize;
         let mut l = 0;
         while l < lanes {
             if layout.boxed & (1 << l) != 0 {
                 l += 1;
+                continue;
+            }
+            // The lanes whose segment the group's slab does not clear (a
+            // pair's two lanes share it).
+            let open = match list.planes.get(k) {
+                Some(p) => unblocked.and_not(p.clear_lanes::<S::F>(l, &seg)),
+                None => unblocked,
+            };
+            if open.none() {
+                l += if layout.group.pair(l).is_some() { 2 } else { 1 };
                 continue;
             }
             if let Some((i, j, y)) = pair_at(&r, *layout, verts, l, one) {
@@ -793,7 +767,7 @@ mod tests {
                 .zip(ids.chunks(LANES))
                 .map(|(t, i)| TriPack::new(t, i))
                 .collect();
-            let list = FlatList::new(&packs, |_| 0, &[]);
+            let list = FlatList::new(&packs, |_| 0, &[], &[]);
             for i in 0..2000 {
                 // From inside the box, from a vertex, and from far away.
                 let o = match i % 3 {

@@ -249,7 +249,12 @@ impl<'a> PacketScene<'a> {
                 .filter(|p| !p.is_empty())
                 .map(|p| {
                     let accel = &scene.accel;
-                    flat::FlatList::new(p, |k| accel.boxed_lanes(k), accel.flat_boxes())
+                    flat::FlatList::new(
+                        p,
+                        |k| accel.boxed_lanes(k),
+                        accel.flat_boxes(),
+                        accel.flat_planes(),
+                    )
                 }),
             tree: scene.accel.tree_bounds().map(|(lo, hi)| Bounds { lo, hi }),
             prim_shape: ShapeOf::new(prim_shape),
@@ -990,9 +995,14 @@ mod tests {
     fn flat_list(scene: &crate::render::Scene, boxes: bool) -> super::flat::FlatList<'_> {
         let (accel, packs) = (&scene.accel, scene.accel.flat_packs().unwrap());
         if boxes {
-            super::flat::FlatList::new(packs, |k| accel.boxed_lanes(k), accel.flat_boxes())
+            super::flat::FlatList::new(
+                packs,
+                |k| accel.boxed_lanes(k),
+                accel.flat_boxes(),
+                accel.flat_planes(),
+            )
         } else {
-            super::flat::FlatList::new(packs, |_| 0, &[])
+            super::flat::FlatList::new(packs, |_| 0, &[], &[])
         }
     }
 
