@@ -1023,6 +1023,78 @@ mod tests {
         assert_eq!(flat_list(&shifted, false).walk(), (37, 14, 6));
     }
 
+    /// In the Cornell box a shadow segment from a wall to the light, spawned
+    /// off the wall as the renderer spawns it, is cleared by every wall's
+    /// slab, its own too: of the flat list's pairs only the light's is
+    /// tested.
+    #[test]
+    fn in_the_cornell_box_a_shadow_segment_tests_only_the_lights_pair() {
+        use crate::render::accel::planes::Segment;
+        use crate::render::geometry::{barycentric_error, spawn_origin};
+        use crate::render::light::{Emitter, Light};
+        use crate::render::sampler::Pcg;
+        use crate::render::simd::scalar::F1;
+        use crate::render::simd::V3;
+        let scene = build(bundled("cornell-box").expect("bundled scene"));
+        let accel = &scene.accel;
+        let (packs, planes) = (accel.flat_packs().unwrap(), accel.flat_planes());
+        let lights: Vec<u32> = scene
+            .lights
+            .list
+            .iter()
+            .flat_map(|l| match l {
+                Light::Area {
+                    emitter: Emitter::Triangles { prims, .. },
+                    ..
+                } => prims.clone(),
+                _ => Vec::new(),
+            })
+            .collect();
+        // Every group the flat list walks (its first lane), and whether it
+        // is the light's.
+        let mut groups = Vec::new();
+        for (k, pack) in packs.iter().enumerate() {
+            let layout = pack.pairs(accel.boxed_lanes(k));
+            let mut l = 0;
+            while l < layout.lanes as usize {
+                let size = if layout.pair(l).is_some() { 2 } else { 1 };
+                if accel.boxed_lanes(k) & (1 << l) == 0 {
+                    groups.push((k, l, lights.contains(&pack.ids[l])));
+                }
+                l += size;
+            }
+        }
+        assert_eq!(groups.len(), 6, "five walls and the light");
+        let light = groups.iter().find(|g| g.2).unwrap();
+        let mut rng = Pcg::new(3);
+        for &(k, l, is_light) in &groups {
+            if is_light {
+                continue;
+            }
+            for _ in 0..500 {
+                let tri = packs[k].triangle(l + (rng.next_f32() < 0.5) as usize);
+                let (b1, b2) = (rng.next_f32(), rng.next_f32());
+                let (b1, b2) = if b1 + b2 > 1.0 {
+                    (1.0 - b1, 1.0 - b2)
+                } else {
+                    (b1, b2)
+                };
+                let b0 = 1.0 - b1 - b2;
+                let p = tri[0] * b0 + tri[1] * b1 + tri[2] * b2;
+                let t = packs[light.0].triangle(light.1);
+                let (u, v) = (rng.next_f32() * 0.5, rng.next_f32() * 0.5);
+                let e = t[0] * (1.0 - u - v) + t[1] * u + t[2] * v;
+                let ng = (tri[1] - tri[0]).cross(tri[2] - tri[0]).normalize();
+                let o = spawn_origin(p, barycentric_error(&tri, b0, b1, b2), ng, e - p);
+                let seg = Segment::new(V3::<F1>::splat(o), V3::splat(e - o));
+                for &(k2, l2, is_light2) in &groups {
+                    let cleared = planes[k2].clear_lanes::<F1>(l2, &seg).0;
+                    assert_eq!(cleared, !is_light2, "{o} to {e}: group ({k2}, {l2})");
+                }
+            }
+        }
+    }
+
     /// The Cornell box with a small triangle added in front of its shapes.
     fn with_a_triangle_first(json: &str) -> String {
         let mut scene: serde_json::Value = serde_json::from_str(json).unwrap();
