@@ -15,10 +15,15 @@
 //! A segment is cleared when both its ends are beyond the slab on the same
 //! side by more than a bound on the rounding of their side (`clear`):
 //! - The origin's side is taken relative to a, s = fl(n·(o − a)), which is
-//!   within γ(4)·Σ|nᵢ·(oᵢ − aᵢ)| of the exact n·(o − a). For a point just
-//!   off the plane that is far below its distance, however far the point
-//!   is from a or from the world's origin (the differences are exact there).
-//!   So a shadow ray spawned off a wall clears that wall too.
+//!   within γ(4)·Σ|nᵢ·(oᵢ − aᵢ)| of the exact n·(o − a). On a wall square
+//!   to an axis (a room's: n's other components are within rounding of 0)
+//!   and for a point just off it, that is far below the point's distance,
+//!   however far the point is from a or from the world's origin: the terms
+//!   along the wall are all but zero, and the one across it is the exact
+//!   difference of two nearby coordinates. So a shadow ray spawned off such
+//!   a wall clears that wall too. (On an oblique wall the terms cancel, and
+//!   their rounding is as large as the spawn offset: the wall a segment
+//!   starts from is then tested.)
 //! - The end o + d is one or two roundings (of d·t_max, then the sum) away
 //!   from the exact end, which moves its side by at most u·(|e|₁ + |d|₁),
 //!   and its side's evaluation is within γ(4)·(|e|₁ + |a|₁) (|n|'s
