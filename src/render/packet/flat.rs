@@ -30,7 +30,10 @@
 //! two triangles are tested one after the other instead.
 //!
 //! The list's boxes (cubes, see `accel::boxes`) are tested first, each as
-//! one box, and their triangles are left out of the packs' tests.
+//! one box, and their triangles are left out of the packs' tests. A shadow
+//! query skips a triangle or pair whose slab (`accel::planes`) clears every
+//! open lane's segment, and leaves out the lanes it clears where it does
+//! not, as the accel's one-ray query does.
 
 use crate::render::accel::planes::Segment;
 use crate::render::accel::{boxes, word_of, FlatBox, Pairs, PlanePack, TriPack, LANES};
