@@ -264,6 +264,13 @@ mod tests {
         (det.abs() > mag * 1e-14).then_some(det.signum())
     }
 
+    /// Whether `sl` clears the segment from `o` to `o + (e − o)`.
+    fn clears(sl: &Slab, o: Vec3, e: Vec3) -> bool {
+        let seg = Segment::new(V3::<F1>::splat(o), V3::splat(e - o));
+        let (n, a) = (V3::splat(Vec3::from(sl.n)), V3::splat(Vec3::from(sl.a)));
+        clear(&seg, n, a, F1(sl.h), F1(sl.h_end)).0
+    }
+
     fn v(rng: &mut Pcg, s: f32) -> Vec3 {
         Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 * s - Vec3::splat(s)
     }
@@ -306,18 +313,11 @@ mod tests {
                 let o = end(&mut rng, side);
                 let e_side = if case % 5 == 0 { -side } else { side };
                 let e = end(&mut rng, e_side);
-                let seg = Segment::new(V3::<F1>::splat(o), V3::splat(e - o));
-                let m = clear(
-                    &seg,
-                    V3::splat(Vec3::from(sl.n)),
-                    V3::splat(Vec3::from(sl.a)),
-                    F1(sl.h),
-                    F1(sl.h_end),
-                );
+                let is_clear = clears(&sl, o, e);
                 if e_side == side {
                     clear_cases += 1;
                 }
-                if !m.0 {
+                if !is_clear {
                     continue;
                 }
                 cleared += 1;
@@ -393,16 +393,9 @@ mod tests {
                 let e = p + ng * side * lift + (b - a) * 0.3 * rng.next_f32();
                 let o = spawn_origin(p, barycentric_error(&tri, b0, b1, b2), ng, e - p);
                 let sl = slab(&tris);
-                let seg = Segment::new(V3::<F1>::splat(o), V3::splat(e - o));
-                let m = clear(
-                    &seg,
-                    V3::splat(Vec3::from(sl.n)),
-                    V3::splat(Vec3::from(sl.a)),
-                    F1(sl.h),
-                    F1(sl.h_end),
-                );
+                let cleared = clears(&sl, o, e);
                 assert!(
-                    m.0,
+                    cleared,
                     "scale {scale} offset {offset} case {case}: not cleared: {o} to {e}, {sl:?}"
                 );
             }
