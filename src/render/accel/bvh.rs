@@ -206,8 +206,11 @@ impl Bvh {
     /// Builds the tree over `prims` (at least one), after the flat list of
     /// its largest triangles; or only the flat list when they are few. The
     /// list is taken to be reused: the tree's primitives are compacted in
-    /// place rather than copied (a million of them are 70 MB).
-    pub fn build(mut prims: Vec<BuildPrim>) -> Self {
+    /// place rather than copied (a million of them are 70 MB). The flat
+    /// list's triangles for which `apart` holds (a cube's, which its queries
+    /// test as a box) fill packs of their own after the others, so that a
+    /// query skips those packs whole.
+    pub fn build(mut prims: Vec<BuildPrim>, apart: impl Fn(u32) -> bool) -> Self {
         // One pass over the list (on every thread: a million primitives are
         // 80 MB): the triangles, and the box around everything.
         let (tris, scene) = prims
@@ -219,10 +222,10 @@ impl Bvh {
             .reduce(|| (0, Aabb::empty()), |a, b| (a.0 + b.0, a.1.union(&b.1)));
         if tris <= FLAT_MAX_TRIANGLES && prims.len() - tris <= FLAT_MAX_ANALYTIC {
             let all: Vec<u32> = (0..prims.len() as u32).collect();
-            return Self::flat(&prims, &all);
+            return Self::flat(&prims, &all, apart);
         }
         let large = flat_share(&prims, &scene);
-        let mut out = Self::flat(&prims, &large);
+        let mut out = Self::flat(&prims, &large, apart);
         if large.is_empty() {
             out.tree(&prims, None);
             return out;
@@ -316,23 +319,27 @@ impl Bvh {
 
     /// The flat list of primitives `ids` (indices into `prims`, in order):
     /// its triangles in packs in the order given (the builder gives a
-    /// shape's triangles together, so a quad's two share a pack), and its
+    /// shape's triangles together, so a quad's two share a pack), those for
+    /// which `apart` holds after the others in packs of their own; and its
     /// analytic primitives.
-    fn flat(prims: &[BuildPrim], ids: &[u32]) -> Self {
-        let (mut tris, mut tri_ids, mut analytic) = (Vec::new(), Vec::new(), Vec::new());
+    fn flat(prims: &[BuildPrim], ids: &[u32], apart: impl Fn(u32) -> bool) -> Self {
+        let (mut tris, mut analytic) = (Vec::new(), Vec::new());
         for &i in ids {
             match prims[i as usize].tri {
-                Some(t) => {
-                    tris.push(t);
-                    tri_ids.push(i);
-                }
+                Some(t) => tris.push((i, t)),
                 None => analytic.push(i),
             }
         }
-        let packs: Vec<TriPack> = tris
+        // Stable: each kind keeps the order given.
+        let (set_apart, rest): (Vec<_>, Vec<_>) = tris.into_iter().partition(|&(i, _)| apart(i));
+        let pack = |run: &[(u32, [Vec3; 3])]| {
+            let (i, t): (Vec<u32>, Vec<[Vec3; 3]>) = run.iter().copied().unzip();
+            TriPack::new(&t, &i)
+        };
+        let packs: Vec<TriPack> = rest
             .chunks(LANES)
-            .zip(tri_ids.chunks(LANES))
-            .map(|(t, i)| TriPack::new(t, i))
+            .chain(set_apart.chunks(LANES))
+            .map(pack)
             .collect();
         Bvh {
             flat: packs.len(),

@@ -136,7 +136,11 @@ impl Accel {
             })
             .collect();
         drop(prims);
-        let bvh = Bvh::build(build);
+        // A cube's triangles in packs of their own, which its box stands
+        // in for if all twelve land in the flat list.
+        let bvh = Bvh::build(build, |i| {
+            cubes.iter().any(|c| i.wrapping_sub(c.first) < 12)
+        });
         // Each triangle's lane, on every thread: a triangle is in one pack
         // (a pack of fewer repeats its last, whose last lane is kept, as a
         // walk through the packs in order would keep it).
@@ -346,9 +350,12 @@ impl Accel {
             Leaf::Packs(first, count) => {
                 let mut found = None;
                 for pack in first..first + count {
+                    let boxed = self.boxed_lanes(pack) as u32;
+                    if boxed == (1 << LANES) - 1 {
+                        continue;
+                    }
                     let t_max = found.unwrap_or(t_max);
                     let mut lanes = bvh.packs[pack].test(tr, t_max);
-                    let boxed = self.boxed_lanes(pack) as u32;
                     (lanes.hits, lanes.on_edge) = (lanes.hits & !boxed, lanes.on_edge & !boxed);
                     let ids = &bvh.packs[pack].ids;
                     let mut hits = lanes.hits;

@@ -1016,11 +1016,26 @@ mod tests {
         assert_eq!(flat_list(&scene, false).walk(), (36, 18, 6));
         assert_eq!(scene.accel.flat_boxes().len(), 2);
         assert_eq!(flat_list(&scene, true).walk(), (12, 6, 0));
-        // One triangle ahead of them shifts the pairs by a lane, and puts
-        // four across packs (triangles 7 and 8, 15 and 16, ...: quads 3, 7,
-        // 11 and 15, none of them a lower face).
+        // One triangle ahead of them shifts the walls' and the light's
+        // pairs by a lane, and puts one across packs (triangles 7 and 8).
+        // The cubes' triangles start packs of their own, so theirs stay.
         let shifted = build(&with_a_triangle_first(bundled("cornell-box").unwrap()));
-        assert_eq!(flat_list(&shifted, false).walk(), (37, 14, 6));
+        assert_eq!(flat_list(&shifted, false).walk(), (37, 17, 6));
+    }
+
+    #[test]
+    fn in_the_cornell_box_the_cubes_fill_packs_of_their_own() {
+        // Their boxes stand in for them, so every query skips those packs
+        // whole: no pack mixes a cube's triangles with a wall's.
+        let scene = build(bundled("cornell-box").expect("bundled scene"));
+        let accel = &scene.accel;
+        let packs = accel.flat_packs().unwrap().len();
+        assert_eq!(accel.flat_boxes().len(), 2);
+        let boxed: Vec<u8> = (0..packs).map(|k| accel.boxed_lanes(k)).collect();
+        assert!(boxed.iter().all(|&b| b == 0 || b == u8::MAX), "{boxed:?}");
+        // 24 triangles of the cubes in three packs, the 12 others in two.
+        assert_eq!(boxed.iter().filter(|&&b| b == u8::MAX).count(), 3);
+        assert_eq!(packs, 5);
     }
 
     /// In the Cornell box a shadow segment from a wall to the light, spawned
@@ -1215,9 +1230,10 @@ mod tests {
     fn the_packet_loop_renders_the_scalar_loops_image_through_a_tree() {
         let tree = mesh_box();
         assert!(tree.accel.tree_bounds().is_some());
-        // The five walls, the light and the tall box: 24 triangles.
+        // The five walls and the light (12 triangles) in two packs, the
+        // tall box's 12 in two of their own.
         let flat = tree.accel.flat_packs().unwrap();
-        assert_eq!(flat.len(), 3, "the walls, the light and the tall box");
+        assert_eq!(flat.len(), 4, "the walls, the light and the tall box");
         renders_the_scalar_loops_image(&tree);
     }
 
