@@ -57,6 +57,38 @@ pub enum Leaf {
     Analytic(usize),
 }
 
+/// What a search asks of each leaf it reaches: a test for hits nearer
+/// than `t_max`, which records the nearest itself and returns its distance
+/// if it found one. A trait rather than a closure: an implementation whose
+/// method is `#[inline(always)]` is compiled into the search loop, where a
+/// closure called from both the flat list's loop and the tree's was left
+/// out of line (a call, and the spills around it, for every leaf).
+pub trait LeafTest {
+    fn closest(&mut self, leaf: Leaf, t_max: f32) -> Option<f32>;
+}
+
+/// What an any-hit search asks of each leaf it reaches: whether something
+/// in it blocks the ray (within its extent). A trait for the same reason
+/// as [`LeafTest`].
+pub trait BlockTest {
+    fn blocks(&mut self, leaf: Leaf) -> bool;
+}
+
+/// An any-hit search as a closest-hit one that ends at the first hit.
+struct FirstHit<B> {
+    test: B,
+    found: bool,
+}
+
+impl<B: BlockTest> LeafTest for FirstHit<B> {
+    #[inline(always)]
+    fn closest(&mut self, leaf: Leaf, _: f32) -> Option<f32> {
+        // Nothing is nearer than 0: every remaining box is closed.
+        self.found = self.test.blocks(leaf);
+        self.found.then_some(0.0)
+    }
+}
+
 impl Leaf {
     #[inline(always)]
     fn of(child: u32) -> Self {
@@ -840,20 +872,18 @@ impl SubtreeCounter<'_> {
 }
 
 impl Bvh {
-    /// The closest hit: `leaf(leaf, t_max)` tests a leaf and returns the new
-    /// closest distance if it found a hit nearer than `t_max` (recording it
-    /// itself).
+    /// The closest hit: `leaf` tests the leaves the ray reaches.
     #[inline(always)]
-    pub fn closest(&self, ray: &Ray, mut leaf: impl FnMut(Leaf, f32) -> Option<f32>) {
+    pub fn closest(&self, ray: &Ray, leaf: &mut impl LeafTest) {
         let mut t_best = ray.t_max;
         for p in 0..self.flat {
-            if let Some(t) = leaf(Leaf::Packs(p, 1), t_best) {
+            if let Some(t) = leaf.closest(Leaf::Packs(p, 1), t_best) {
                 t_best = t;
             }
         }
         if self.nodes.is_empty() {
             for a in 0..self.analytic.len() {
-                if let Some(t) = leaf(Leaf::Analytic(a), t_best) {
+                if let Some(t) = leaf.closest(Leaf::Analytic(a), t_best) {
                     t_best = t;
                 }
             }
@@ -865,12 +895,7 @@ impl Bvh {
     /// [`Bvh::closest`] in the tree alone (none without one), for hits
     /// nearer than `t_best`.
     #[inline(always)]
-    pub fn closest_in_tree(
-        &self,
-        ray: &Ray,
-        mut t_best: f32,
-        mut leaf: impl FnMut(Leaf, f32) -> Option<f32>,
-    ) {
+    pub fn closest_in_tree(&self, ray: &Ray, mut t_best: f32, leaf: &mut impl LeafTest) {
         if self.nodes.is_empty() {
             return;
         }
@@ -912,7 +937,7 @@ impl Bvh {
                     continue;
                 }
             } else {
-                if let Some(t) = leaf(Leaf::of(current), t_best) {
+                if let Some(t) = leaf.closest(Leaf::of(current), t_best) {
                     t_best = t;
                 }
             }
@@ -930,35 +955,31 @@ impl Bvh {
         }
     }
 
-    /// Whether any leaf reports a hit: `leaf(leaf)` tests one within the
-    /// ray's extent. Children are visited nearest first, as for the closest
-    /// hit: an occluder is most likely where the ray enters first, and
+    /// Whether any leaf `leaf` tests reports a hit. Children are visited
+    /// nearest first, as for the closest hit: an occluder is most likely where the ray enters first, and
     /// finding it early ends the search.
     #[inline(always)]
-    pub fn any(&self, ray: &Ray, mut leaf: impl FnMut(Leaf) -> bool) -> bool {
-        if (0..self.flat).any(|p| leaf(Leaf::Packs(p, 1))) {
-            return true;
+    pub fn any(&self, ray: &Ray, mut leaf: impl BlockTest) -> bool {
+        for p in 0..self.flat {
+            if leaf.blocks(Leaf::Packs(p, 1)) {
+                return true;
+            }
         }
         if self.nodes.is_empty() {
-            return (0..self.analytic.len()).any(|a| leaf(Leaf::Analytic(a)));
+            return (0..self.analytic.len()).any(|a| leaf.blocks(Leaf::Analytic(a)));
         }
         self.any_in_tree(ray, leaf)
     }
 
     /// [`Bvh::any`] in the tree alone (false without one).
     #[inline(always)]
-    pub fn any_in_tree(&self, ray: &Ray, mut leaf: impl FnMut(Leaf) -> bool) -> bool {
-        let mut found = false;
-        self.closest_in_tree(ray, ray.t_max, |l, _| {
-            if leaf(l) {
-                found = true;
-                // Nothing is nearer than 0: every remaining box is closed.
-                Some(0.0)
-            } else {
-                None
-            }
-        });
-        found
+    pub fn any_in_tree(&self, ray: &Ray, leaf: impl BlockTest) -> bool {
+        let mut first = FirstHit {
+            test: leaf,
+            found: false,
+        };
+        self.closest_in_tree(ray, ray.t_max, &mut first);
+        first.found
     }
 
     /// Starts fetching a child's memory: the children a ray enters after the

@@ -28,7 +28,7 @@ use super::shape::{Disk, Sphere, TriRay};
 use super::simd::avx2::F8;
 use super::simd::scalar::{Scalar, F1, U1};
 use super::simd::V3;
-use bvh::{BuildPrim, Bvh, Leaf};
+use bvh::{BlockTest, BuildPrim, Bvh, Leaf, LeafTest};
 use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
 use rayon::prelude::*;
@@ -325,11 +325,17 @@ impl Accel {
             t_max: best.t,
             ..*ray
         };
-        let leaf = |leaf, t_max| self.closest_in_leaf(bvh, &tr, ray, leaf, t_max, &mut best);
+        let mut leaf = Closest {
+            accel: self,
+            bvh,
+            tr: &tr,
+            ray,
+            best: &mut best,
+        };
         if flat {
-            bvh.closest(ray, leaf);
+            bvh.closest(ray, &mut leaf);
         } else {
-            bvh.closest_in_tree(ray, ray.t_max, leaf);
+            bvh.closest_in_tree(ray, ray.t_max, &mut leaf);
         }
         (best.prim != u32::MAX).then_some(best)
     }
@@ -434,14 +440,20 @@ impl Accel {
         }
         let tr = TriRay::new(ray);
         // A segment's ends, for the flat list's slabs (a ray without an end
-        // is cleared of none).
-        let seg = ray
-            .t_max
-            .is_finite()
+        // is cleared of none), if there are any.
+        let seg = (ray.t_max.is_finite() && !self.planes.is_empty())
             .then(|| planes::Segment::<F8>::new(V3::splat(ray.o), V3::splat(ray.d * ray.t_max)));
-        bvh.any(ray, |leaf| {
-            self.blocks(bvh, &tr, ray, leaf, skip, seg.as_ref())
-        })
+        bvh.any(
+            ray,
+            Blocks {
+                accel: self,
+                bvh,
+                tr: &tr,
+                ray,
+                skip,
+                seg: seg.as_ref(),
+            },
+        )
     }
 
     /// [`Accel::occluded`] by the tree alone, past the flat list (see
@@ -452,7 +464,17 @@ impl Accel {
             return false;
         };
         let tr = TriRay::new(ray);
-        bvh.any_in_tree(ray, |leaf| self.blocks(bvh, &tr, ray, leaf, skip, None))
+        bvh.any_in_tree(
+            ray,
+            Blocks {
+                accel: self,
+                bvh,
+                tr: &tr,
+                ray,
+                skip,
+                seg: None,
+            },
+        )
     }
 
     /// Whether something in `leaf` but `skip` blocks the ray, whose ends
@@ -468,52 +490,72 @@ impl Accel {
         seg: Option<&planes::Segment<F8>>,
     ) -> bool {
         match leaf {
-            Leaf::Packs(first, count) => (first..first + count).any(|pack| {
-                // Lanes left out: a box's, and those a slab clears.
-                let mut out = self.boxed_lanes(pack) as u32;
-                if let (Some(seg), Some(planes)) = (seg, self.planes.get(pack)) {
-                    out |= planes.clear8(seg);
-                }
-                if out == (1 << LANES) - 1 {
-                    return false;
-                }
-                let mut lanes = bvh.packs[pack].test(tr, ray.t_max);
-                (lanes.hits, lanes.on_edge) = (lanes.hits & !out, lanes.on_edge & !out);
-                let ids = &bvh.packs[pack].ids;
-                // The skipped primitive may fill several lanes (a pack
-                // repeats its last triangle); only hits are checked for it.
-                let keep = |mut bits: u32| {
-                    let mut out = bits;
-                    while bits != 0 {
-                        let l = bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        if skip == Some(ids[l]) {
-                            out &= !(1 << l);
-                        }
-                    }
-                    out
-                };
-                if lanes.hits != 0 && keep(lanes.hits) != 0 {
-                    return true;
-                }
-                let mut edge = keep(lanes.on_edge);
-                while edge != 0 {
-                    let l = edge.trailing_zeros() as usize;
-                    edge &= edge - 1;
-                    if tr
-                        .intersect(&bvh.packs[pack].triangle(l), ray.t_max)
-                        .is_some()
-                    {
+            // A loop, not `any`: its closure would be left out of line.
+            Leaf::Packs(first, count) => {
+                for pack in first..first + count {
+                    if self.pack_blocks(bvh, tr, ray, pack, skip, seg) {
                         return true;
                     }
                 }
                 false
-            }),
+            }
             Leaf::Analytic(i) => {
                 let prim = bvh.analytic[i];
                 skip != Some(prim) && self.analytic(prim, ray, ray.t_max).is_some()
             }
         }
+    }
+
+    /// [`Accel::blocks`] for one pack.
+    #[inline(always)]
+    fn pack_blocks(
+        &self,
+        bvh: &Bvh,
+        tr: &TriRay,
+        ray: &Ray,
+        pack: usize,
+        skip: Option<u32>,
+        seg: Option<&planes::Segment<F8>>,
+    ) -> bool {
+        // Lanes left out: a box's, and those a slab clears.
+        let mut out = self.boxed_lanes(pack) as u32;
+        if let (Some(seg), Some(planes)) = (seg, self.planes.get(pack)) {
+            out |= planes.clear8(seg);
+        }
+        if out == (1 << LANES) - 1 {
+            return false;
+        }
+        let mut lanes = bvh.packs[pack].test(tr, ray.t_max);
+        (lanes.hits, lanes.on_edge) = (lanes.hits & !out, lanes.on_edge & !out);
+        let ids = &bvh.packs[pack].ids;
+        // The skipped primitive may fill several lanes (a pack
+        // repeats its last triangle); only hits are checked for it.
+        let keep = |mut bits: u32| {
+            let mut out = bits;
+            while bits != 0 {
+                let l = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if skip == Some(ids[l]) {
+                    out &= !(1 << l);
+                }
+            }
+            out
+        };
+        if lanes.hits != 0 && keep(lanes.hits) != 0 {
+            return true;
+        }
+        let mut edge = keep(lanes.on_edge);
+        while edge != 0 {
+            let l = edge.trailing_zeros() as usize;
+            edge &= edge - 1;
+            if tr
+                .intersect(&bvh.packs[pack].triangle(l), ray.t_max)
+                .is_some()
+            {
+                return true;
+            }
+        }
+        false
     }
 
     #[inline]
@@ -591,6 +633,41 @@ fn flat_boxes(bvh: &Bvh, slots: &[Slot], cubes: &[BoxPrims]) -> (Vec<FlatBox>, V
         }
     }
     (boxes, boxed)
+}
+
+/// [`Accel::closest_in_leaf`] as the closest-hit search's leaf test.
+struct Closest<'a> {
+    accel: &'a Accel,
+    bvh: &'a Bvh,
+    tr: &'a TriRay,
+    ray: &'a Ray,
+    best: &'a mut Hit,
+}
+
+impl LeafTest for Closest<'_> {
+    #[inline(always)]
+    fn closest(&mut self, leaf: Leaf, t_max: f32) -> Option<f32> {
+        self.accel
+            .closest_in_leaf(self.bvh, self.tr, self.ray, leaf, t_max, self.best)
+    }
+}
+
+/// [`Accel::blocks`] as the any-hit search's leaf test.
+struct Blocks<'a> {
+    accel: &'a Accel,
+    bvh: &'a Bvh,
+    tr: &'a TriRay,
+    ray: &'a Ray,
+    skip: Option<u32>,
+    seg: Option<&'a planes::Segment<F8>>,
+}
+
+impl BlockTest for Blocks<'_> {
+    #[inline(always)]
+    fn blocks(&mut self, leaf: Leaf) -> bool {
+        self.accel
+            .blocks(self.bvh, self.tr, self.ray, leaf, self.skip, self.seg)
+    }
 }
 
 /// Words (f32 or u32) in a pack: nine coordinates and the id, a lane each.
