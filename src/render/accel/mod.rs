@@ -9,9 +9,10 @@
 //! Every triangle test is the watertight one of Woop, Benthin and Wald
 //! (2013), lane by lane the arithmetic of [`TriRay::intersect`], so no ray
 //! slips through a shared edge or vertex. A cube whose twelve triangles are
-//! all in the flat list is tested as one box instead (`boxes`), and a
-//! shadow segment that stays on one side of a flat triangle's or pair's
-//! plane skips its test (`planes`).
+//! all in the flat list is tested as one box instead (`boxes`): the flat
+//! list puts cubes' triangles last, in packs of their own, so that a query
+//! skips those packs whole. A shadow segment that stays on one side of a
+//! flat triangle's or pair's plane skips its test (`planes`).
 
 pub mod boxes;
 mod bvh;
