@@ -439,22 +439,11 @@ impl Accel {
         {
             return true;
         }
-        let tr = TriRay::new(ray);
         // A segment's ends, for the flat list's slabs (a ray without an end
         // is cleared of none), if there are any.
         let seg = (ray.t_max.is_finite() && !self.planes.is_empty())
             .then(|| planes::Segment::<F8>::new(V3::splat(ray.o), V3::splat(ray.d * ray.t_max)));
-        bvh.any(
-            ray,
-            Blocks {
-                accel: self,
-                bvh,
-                tr: &tr,
-                ray,
-                skip,
-                seg: seg.as_ref(),
-            },
-        )
+        bvh.any(ray, Blocks::new(self, bvh, ray, skip, seg.as_ref()))
     }
 
     /// [`Accel::occluded`] by the tree alone, past the flat list (see
@@ -464,18 +453,7 @@ impl Accel {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
-        let tr = TriRay::new(ray);
-        bvh.any_in_tree(
-            ray,
-            Blocks {
-                accel: self,
-                bvh,
-                tr: &tr,
-                ray,
-                skip,
-                seg: None,
-            },
-        )
+        bvh.any_in_tree(ray, Blocks::new(self, bvh, ray, skip, None))
     }
 
     /// Whether something in `leaf` but `skip` blocks the ray, whose ends
@@ -657,17 +635,37 @@ impl LeafTest for Closest<'_> {
 struct Blocks<'a> {
     accel: &'a Accel,
     bvh: &'a Bvh,
-    tr: &'a TriRay,
+    tr: TriRay,
     ray: &'a Ray,
     skip: Option<u32>,
     seg: Option<&'a planes::Segment<F8>>,
+}
+
+impl<'a> Blocks<'a> {
+    #[inline(always)]
+    fn new(
+        accel: &'a Accel,
+        bvh: &'a Bvh,
+        ray: &'a Ray,
+        skip: Option<u32>,
+        seg: Option<&'a planes::Segment<F8>>,
+    ) -> Self {
+        Blocks {
+            accel,
+            bvh,
+            tr: TriRay::new(ray),
+            ray,
+            skip,
+            seg,
+        }
+    }
 }
 
 impl BlockTest for Blocks<'_> {
     #[inline(always)]
     fn blocks(&mut self, leaf: Leaf) -> bool {
         self.accel
-            .blocks(self.bvh, self.tr, self.ray, leaf, self.skip, self.seg)
+            .blocks(self.bvh, &self.tr, self.ray, leaf, self.skip, self.seg)
     }
 }
 
