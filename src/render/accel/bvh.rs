@@ -956,8 +956,8 @@ impl Bvh {
     }
 
     /// Whether any leaf `leaf` tests reports a hit. Children are visited
-    /// nearest first, as for the closest hit: an occluder is most likely where the ray enters first, and
-    /// finding it early ends the search.
+    /// nearest first, as for the closest hit: an occluder is most likely
+    /// where the ray enters first, and finding it early ends the search.
     #[inline(always)]
     pub fn any(&self, ray: &Ray, mut leaf: impl BlockTest) -> bool {
         for p in 0..self.flat {
