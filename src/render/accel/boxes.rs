@@ -41,6 +41,13 @@ pub struct BoxPrims {
     pub swapped: [bool; 6],
 }
 
+/// Whether primitive `prim` is one of the twelve of the cube whose first
+/// is `first`.
+#[inline]
+pub fn in_cube(first: u32, prim: u32) -> bool {
+    prim.wrapping_sub(first) < 12
+}
+
 /// A box as the flat list's queries test it.
 #[derive(Clone, Copy, Debug)]
 pub struct FlatBox {

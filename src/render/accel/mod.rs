@@ -19,6 +19,7 @@ mod bvh;
 mod pack;
 pub mod planes;
 
+use boxes::in_cube;
 pub use boxes::{BoxPrims, FlatBox};
 pub use bvh::WIDTH;
 pub use pack::{Pairs, TriPack, LANES};
@@ -139,9 +140,7 @@ impl Accel {
         drop(prims);
         // A cube's triangles in packs of their own, which its box stands
         // in for if all twelve land in the flat list.
-        let bvh = Bvh::build(build, |i| {
-            cubes.iter().any(|c| i.wrapping_sub(c.first) < 12)
-        });
+        let bvh = Bvh::build(build, |i| cubes.iter().any(|c| in_cube(c.first, i)));
         // Each triangle's lane, on every thread: a triangle is in one pack
         // (a pack of fewer repeats its last, whose last lane is kept, as a
         // walk through the packs in order would keep it).
@@ -606,7 +605,7 @@ fn flat_boxes(bvh: &Bvh, slots: &[Slot], cubes: &[BoxPrims]) -> (Vec<FlatBox>, V
     let mut boxed = vec![0u8; flat];
     for (pack, mask) in boxed.iter_mut().enumerate() {
         for (l, &id) in bvh.packs[pack].ids.iter().enumerate() {
-            if boxes.iter().any(|b| id.wrapping_sub(b.first) < 12) {
+            if boxes.iter().any(|b| in_cube(b.first, id)) {
                 *mask |= 1 << l;
             }
         }
