@@ -9,7 +9,9 @@
 //! default 8). `-- --dump DIR` also writes the triangles and rays as little-endian f32
 //! (`NAME.tris`: 9 per triangle; `NAME.rays`: origin and direction, 6 per
 //! ray) for `benches/anchors/embree_rays.py`, which runs Embree 4 on exactly
-//! the same input. One JSON line per measurement goes to stdout.
+//! the same input. `-- --only icosphere|cornell-box` builds one scene;
+//! `--case NAME`, `--query closest|shadow` and `--threads 1|2` keep the
+//! measurements that match. One JSON line per measurement goes to stdout.
 
 mod common;
 
@@ -32,13 +34,39 @@ fn best_of(repeat: usize, mut f: impl FnMut() -> usize) -> (f64, usize) {
     (best, out)
 }
 
-fn measure(name: &str, accel: &Accel, rays: &[Ray], repeat: usize, pool2: &rayon::ThreadPool) {
+/// Which measurements run: `--case`, `--query` and `--threads` each keep
+/// only the measurements that match (all when absent).
+struct Filter {
+    case: Option<String>,
+    query: Option<String>,
+    threads: Option<usize>,
+}
+
+impl Filter {
+    fn keeps(&self, case: &str, query: &str, threads: usize) -> bool {
+        self.case.as_deref().is_none_or(|c| c == case)
+            && self.query.as_deref().is_none_or(|q| q == query)
+            && self.threads.is_none_or(|t| t == threads)
+    }
+}
+
+fn measure(
+    name: &str,
+    accel: &Accel,
+    rays: &[Ray],
+    repeat: usize,
+    pool2: &rayon::ThreadPool,
+    filter: &Filter,
+) {
     let closest = |rs: &[Ray]| rs.iter().filter(|r| accel.intersect(r).is_some()).count();
     let shadow = |rs: &[Ray]| rs.iter().filter(|r| accel.occluded(r, None)).count();
     type Query<'a> = &'a (dyn Fn(&[Ray]) -> usize + Sync);
     let queries: [(&str, Query); 2] = [("closest", &closest), ("shadow", &shadow)];
     for (query, f) in queries {
         for threads in [1, 2] {
+            if !filter.keeps(name, query, threads) {
+                continue;
+            }
             let (secs, hits) = if threads == 1 {
                 best_of(repeat, || f(rays))
             } else {
@@ -87,6 +115,11 @@ fn main() {
     let dump_dir = arg("--dump").map(std::path::PathBuf::from);
     let only = arg("--only");
     let levels: u32 = arg("--levels").map_or(8, |s| s.parse().unwrap());
+    let filter = Filter {
+        case: arg("--case"),
+        query: arg("--query"),
+        threads: arg("--threads").map(|s| s.parse().unwrap()),
+    };
     let pool2 = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
@@ -139,8 +172,8 @@ fn main() {
             dump(d, "icosphere-random", &tris, &random);
             dump(d, "icosphere-camera", &tris, &camera);
         }
-        measure("icosphere-random", &accel, &random, repeat, &pool2);
-        measure("icosphere-camera", &accel, &camera, repeat, &pool2);
+        measure("icosphere-random", &accel, &random, repeat, &pool2, &filter);
+        measure("icosphere-camera", &accel, &camera, repeat, &pool2, &filter);
     }
     if only.as_deref().is_none_or(|o| o == "cornell-box") {
         let scene = cornell();
@@ -155,6 +188,13 @@ fn main() {
         if let Some(d) = &dump_dir {
             dump(d, "cornell-box-random", &tris, &random);
         }
-        measure("cornell-box-random", &scene.accel, &random, repeat, &pool2);
+        measure(
+            "cornell-box-random",
+            &scene.accel,
+            &random,
+            repeat,
+            &pool2,
+            &filter,
+        );
     }
 }
