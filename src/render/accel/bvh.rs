@@ -74,21 +74,6 @@ pub trait BlockTest {
     fn blocks(&mut self, leaf: Leaf) -> bool;
 }
 
-/// An any-hit search as a closest-hit one that ends at the first hit.
-struct FirstHit<B> {
-    test: B,
-    found: bool,
-}
-
-impl<B: BlockTest> LeafTest for FirstHit<B> {
-    #[inline(always)]
-    fn closest(&mut self, leaf: Leaf, _: f32) -> Option<f32> {
-        // Nothing is nearer than 0: every remaining box is closed.
-        self.found = self.test.blocks(leaf);
-        self.found.then_some(0.0)
-    }
-}
-
 impl Leaf {
     #[inline(always)]
     fn of(child: u32) -> Self {
@@ -170,24 +155,25 @@ impl BoxRay {
         }
     }
 
-    /// Entry distances of the eight children, and the mask of those the
-    /// ray enters within (0, t_max).
+    /// Entry distances of the eight children, and the lanes (all bits set)
+    /// of those the ray enters within (0, t_max).
     #[inline(always)]
-    fn test(&self, n: &Node, t_max: f32) -> (f32x8, u32) {
+    fn test(&self, n: &Node, t_max: f32) -> (f32x8, f32x8) {
         let plane = |axis: usize, side: usize| {
             f32x8::from(n.b[axis][side]).mul_sub(self.inv[axis], self.o_inv[axis])
         };
         let [nx, ny, nz] = self.near;
         // No NaN can arise (the inverse direction is finite, the planes are
         // finite or ±∞), so max and min need not order NaNs: one
-        // instruction each.
+        // instruction each. The entry distance is never −0 (the last max
+        // takes +0 over −0), so its bits order as its values do.
         let t0 = plane(0, nx)
             .fast_max(plane(1, ny))
             .fast_max(plane(2, nz).fast_max(f32x8::ZERO));
         let t1 = plane(0, 1 - nx)
             .fast_min(plane(1, 1 - ny))
             .fast_min(plane(2, 1 - nz).fast_min(f32x8::splat(t_max)));
-        (t0, t0.simd_le(t1).to_bitmask())
+        (t0, t0.simd_le(t1))
     }
 }
 
@@ -905,29 +891,37 @@ impl Bvh {
         loop {
             if current & LEAF == 0 {
                 let node = &self.nodes[current as usize];
-                let (t0, mut mask) = br.test(node, t_best);
-                // Nearest first: the rest are pushed far to near.
-                let t0 = t0.to_array();
-                let mut near = [(0.0f32, 0u32); WIDTH];
-                let mut n = 0;
-                while mask != 0 {
-                    let i = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    let e = (t0[i], node.child[i]);
-                    let mut j = n;
-                    while j > 0 && near[j - 1].0 < e.0 {
-                        near[j] = near[j - 1];
-                        j -= 1;
-                    }
-                    near[j] = e;
-                    n += 1;
-                }
-                if n > 0 {
-                    for &e in &near[..n - 1] {
-                        self.prefetch(e.1);
-                        stack.push(e);
-                    }
-                    current = near[n - 1].1;
+                let (t0, enters) = br.test(node, t_best);
+                let mask = enters.to_bitmask();
+                if mask != 0 {
+                    let rest = mask & (mask - 1);
+                    current = if rest == 0 {
+                        // One child entered (most often, low in the tree):
+                        // nothing to order.
+                        node.child[mask.trailing_zeros() as usize]
+                    } else if rest & (rest - 1) == 0 {
+                        // Two: one comparison.
+                        let (i, j) = (
+                            mask.trailing_zeros() as usize,
+                            rest.trailing_zeros() as usize,
+                        );
+                        let t = t0.as_array();
+                        let (ki, kj) = (order_key(t[i].to_bits(), i), order_key(t[j].to_bits(), j));
+                        let (near, far) = if ki < kj { (i, kj) } else { (j, ki) };
+                        let c = node.child[(far & 7) as usize];
+                        self.prefetch(c);
+                        stack.push(far & !15, c);
+                        node.child[near]
+                    } else {
+                        // Nearest first: the rest are pushed far to near,
+                        // and prefetched so that they arrive while the
+                        // nearest is searched.
+                        let (pushed, nearest) = stack.push_ordered(t0, enters, &node.child);
+                        for &c in pushed {
+                            self.prefetch(c);
+                        }
+                        nearest
+                    };
                     // A leaf of two packs is ten cache lines, and the
                     // second pack's test would ask for its lines only after
                     // the first's: asked for now, they arrive together.
@@ -955,9 +949,8 @@ impl Bvh {
         }
     }
 
-    /// Whether any leaf `leaf` tests reports a hit. Children are visited
-    /// nearest first, as for the closest hit: an occluder is most likely
-    /// where the ray enters first, and finding it early ends the search.
+    /// Whether any leaf `leaf` tests reports a hit: the flat list first
+    /// (where a room's walls are), then the tree.
     #[inline(always)]
     pub fn any(&self, ray: &Ray, mut leaf: impl BlockTest) -> bool {
         for p in 0..self.flat {
@@ -971,15 +964,45 @@ impl Bvh {
         self.any_in_tree(ray, leaf)
     }
 
-    /// [`Bvh::any`] in the tree alone (false without one).
+    /// [`Bvh::any`] in the tree alone (false without one). Unlike the
+    /// closest hit, children are not ordered: any blocker ends the search,
+    /// wherever it is, so it goes on with the first child entered and
+    /// pushes the rest as they come.
     #[inline(always)]
-    pub fn any_in_tree(&self, ray: &Ray, leaf: impl BlockTest) -> bool {
-        let mut first = FirstHit {
-            test: leaf,
-            found: false,
-        };
-        self.closest_in_tree(ray, ray.t_max, &mut first);
-        first.found
+    pub fn any_in_tree(&self, ray: &Ray, mut leaf: impl BlockTest) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let br = BoxRay::new(ray);
+        let mut stack = Stack::new();
+        let mut current = 0u32;
+        loop {
+            if current & LEAF == 0 {
+                let node = &self.nodes[current as usize];
+                let mut mask = br.test(node, ray.t_max).1.to_bitmask();
+                if mask != 0 {
+                    current = node.child[mask.trailing_zeros() as usize];
+                    mask &= mask - 1;
+                    while mask != 0 {
+                        let c = node.child[mask.trailing_zeros() as usize];
+                        mask &= mask - 1;
+                        self.prefetch(c);
+                        // Every entry is in front of the segment's end.
+                        stack.push(0, c);
+                    }
+                    if current & LEAF != 0 {
+                        self.prefetch(current);
+                    }
+                    continue;
+                }
+            } else if leaf.blocks(Leaf::of(current)) {
+                return true;
+            }
+            match stack.pop() {
+                None => return false,
+                Some((_, c)) => current = c,
+            }
+        }
     }
 
     /// Starts fetching a child's memory: the children a ray enters after the
@@ -1041,47 +1064,187 @@ impl Bvh {
     }
 }
 
-/// A traversal stack on the machine stack: deep enough for any tree obvhs
-/// builds (each level pushes at most seven entries), growing onto the heap
-/// past that rather than failing.
+/// Entries the traversal stack holds on the machine stack: deep enough for
+/// any tree obvhs builds (each level pushes at most seven).
+const STACK: usize = 128;
+
+/// The traversal stack: entry distances and children, apart so that a
+/// node's ordered children are stored as two vectors. Past [`STACK`]
+/// entries it moves them to the heap rather than failing.
 struct Stack {
-    items: [MaybeUninit<(f32, u32)>; 96],
+    /// Entry distances as bits (rounded down, see [`order_key`]).
+    t: [MaybeUninit<u32>; STACK],
+    child: [MaybeUninit<u32>; STACK],
     len: usize,
+    /// Entries from below the arrays', moved out when they filled up.
     spill: Vec<(f32, u32)>,
+}
+
+/// The key a child entered at distance `t0` (≥ 0: its bits order as its
+/// values do) in slot `slot` is ordered by: the distance's bits with the
+/// last four cleared (so rounded down: at most 16 units in the last place,
+/// which orders as well, and a child is never passed over for being behind
+/// the nearest hit when it is not), bit 3 set (so no child's key is 0), and
+/// the slot (distinct keys, ties broken by slot).
+#[inline(always)]
+fn order_key(t0: u32, slot: usize) -> u32 {
+    (t0 & !15) | 8 | slot as u32
 }
 
 impl Stack {
     #[inline(always)]
     fn new() -> Self {
         Stack {
-            items: [MaybeUninit::uninit(); 96],
+            t: [MaybeUninit::uninit(); STACK],
+            child: [MaybeUninit::uninit(); STACK],
             len: 0,
             spill: Vec::new(),
         }
     }
 
+    /// Makes room for a node's children: moves every entry to the heap when
+    /// fewer than [`WIDTH`] slots are left.
     #[inline(always)]
-    fn push(&mut self, e: (f32, u32)) {
-        if self.len < self.items.len() {
-            self.items[self.len] = MaybeUninit::new(e);
-            self.len += 1;
-        } else {
-            self.spill.push(e);
+    fn reserve(&mut self) {
+        if self.len + WIDTH > STACK {
+            self.spill_all();
+        }
+    }
+
+    #[cold]
+    fn spill_all(&mut self) {
+        for k in 0..self.len {
+            // SAFETY: entries below `len` were written by a push.
+            let (t, c) = unsafe { (self.t[k].assume_init(), self.child[k].assume_init()) };
+            self.spill.push((f32::from_bits(t), c));
+        }
+        self.len = 0;
+    }
+
+    /// Pushes one entry: a child and its entry distance's bits.
+    #[inline(always)]
+    fn push(&mut self, t: u32, child: u32) {
+        self.reserve();
+        self.t[self.len] = MaybeUninit::new(t);
+        self.child[self.len] = MaybeUninit::new(child);
+        self.len += 1;
+    }
+
+    /// Pushes the children that `enters` marks (at least two), far to near
+    /// by their entry distances `t0`, all but the nearest, which it returns
+    /// with the pushed children.
+    #[inline(always)]
+    fn push_ordered(&mut self, t0: f32x8, enters: f32x8, child: &[u32; WIDTH]) -> (&[u32], u32) {
+        self.reserve();
+        let n = enters.to_bitmask().count_ones() as usize;
+        debug_assert!(n >= 2);
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        // SAFETY: AVX2 is enabled for the whole build (cfg); the two stores
+        // write WIDTH entries from `len`, within the arrays (`reserve`).
+        unsafe {
+            use std::arch::x86_64::*;
+            // f32x8 is one 256-bit register on AVX2.
+            let t0: __m256i = std::mem::transmute::<f32x8, __m256i>(t0);
+            let enters: __m256i = std::mem::transmute::<f32x8, __m256i>(enters);
+            let low = _mm256_set1_epi32(15);
+            let slot_bits = _mm256_setr_epi32(8, 9, 10, 11, 12, 13, 14, 15);
+            // order_key where entered, 0 (last) where not.
+            let key = _mm256_and_si256(
+                _mm256_or_si256(_mm256_andnot_si256(low, t0), slot_bits),
+                enters,
+            );
+            // The nearest first, by a horizontal minimum (the lanes not
+            // entered made largest): the search goes on with it while the
+            // sort below finishes off its path.
+            let m = _mm256_or_si256(key, _mm256_xor_si256(enters, _mm256_set1_epi32(-1)));
+            let m = _mm256_min_epu32(m, _mm256_shuffle_epi32::<0b10_11_00_01>(m));
+            let m = _mm256_min_epu32(m, _mm256_shuffle_epi32::<0b01_00_11_10>(m));
+            let m = _mm256_min_epu32(m, _mm256_permute2x128_si256::<0x01>(m, m));
+            let nearest = child[(_mm256_cvtsi256_si32(m) & 7) as usize];
+            let sorted = sort_descending(key);
+            let slots = _mm256_and_si256(sorted, _mm256_set1_epi32(7));
+            let children =
+                _mm256_permutevar8x32_epi32(_mm256_loadu_si256(child.as_ptr().cast()), slots);
+            let t = _mm256_andnot_si256(low, sorted);
+            _mm256_storeu_si256(self.t.as_mut_ptr().add(self.len).cast(), t);
+            _mm256_storeu_si256(self.child.as_mut_ptr().add(self.len).cast(), children);
+            let first = self.len;
+            self.len += n - 1;
+            let pushed = std::slice::from_raw_parts(self.child.as_ptr().add(first).cast(), n - 1);
+            (pushed, nearest)
+        }
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+        {
+            let keys = ordered_keys(t0, enters);
+            for (k, key) in keys.into_iter().enumerate() {
+                self.t[self.len + k] = MaybeUninit::new(key & !15);
+                self.child[self.len + k] = MaybeUninit::new(child[(key & 7) as usize]);
+            }
+            let first = self.len;
+            self.len += n - 1;
+            // SAFETY: the n entries from `first` were just written.
+            unsafe {
+                let pushed =
+                    std::slice::from_raw_parts(self.child.as_ptr().add(first).cast(), n - 1);
+                (pushed, self.child[first + n - 1].assume_init())
+            }
         }
     }
 
     #[inline(always)]
     fn pop(&mut self) -> Option<(f32, u32)> {
-        if let Some(e) = self.spill.pop() {
-            return Some(e);
-        }
         if self.len == 0 {
-            return None;
+            return self.spill.pop();
         }
         self.len -= 1;
-        // SAFETY: entries below `len` were written by `push`.
-        Some(unsafe { self.items[self.len].assume_init() })
+        // SAFETY: entries below `len` were written by a push.
+        let (t, c) = unsafe {
+            (
+                self.t[self.len].assume_init(),
+                self.child[self.len].assume_init(),
+            )
+        };
+        Some((f32::from_bits(t), c))
     }
+}
+
+/// The [`order_key`]s of the children `enters` marks, largest (farthest)
+/// first, then zeros: what the AVX2 sort in [`Stack::push_ordered`]
+/// computes, and what it is tested against.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+fn ordered_keys(t0: f32x8, enters: f32x8) -> [u32; WIDTH] {
+    let (t0, enters) = (t0.to_array(), enters.to_bitmask());
+    let mut keys = [0u32; WIDTH];
+    for (slot, t) in t0.iter().enumerate() {
+        if enters & (1 << slot) != 0 {
+            keys[slot] = order_key(t.to_bits(), slot);
+        }
+    }
+    keys.sort_unstable_by(|a, b| b.cmp(a));
+    keys
+}
+
+/// Sorts eight keys, largest first: Batcher's odd-even merge sort, its 19
+/// compare-exchanges in six layers, each a permute, a min, a max and a
+/// blend (no branch).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline(always)]
+unsafe fn sort_descending(k: std::arch::x86_64::__m256i) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    /// One layer: every lane meets the lane `partner` names; the lanes in
+    /// `MAX` (the lower of each pair) keep the larger key.
+    #[inline(always)]
+    unsafe fn layer<const MAX: i32>(k: __m256i, partner: [i32; 8]) -> __m256i {
+        let [a, b, c, d, e, f, g, h] = partner;
+        let q = _mm256_permutevar8x32_epi32(k, _mm256_setr_epi32(a, b, c, d, e, f, g, h));
+        _mm256_blend_epi32::<MAX>(_mm256_min_epu32(k, q), _mm256_max_epu32(k, q))
+    }
+    let k = layer::<0x55>(k, [1, 0, 3, 2, 5, 4, 7, 6]);
+    let k = layer::<0x33>(k, [2, 3, 0, 1, 6, 7, 4, 5]);
+    let k = layer::<0x22>(k, [0, 2, 1, 3, 4, 6, 5, 7]);
+    let k = layer::<0x0f>(k, [4, 5, 6, 7, 0, 1, 2, 3]);
+    let k = layer::<0x0c>(k, [0, 1, 4, 5, 2, 3, 6, 7]);
+    layer::<0x2a>(k, [0, 2, 1, 4, 3, 6, 5, 7])
 }
 
 /// Starts fetching the cache lines of the `T` at `item` (any address: a
@@ -1123,5 +1286,76 @@ fn reserve_on_huge_pages<T>(v: &mut Vec<T>, extra: usize) {
                 libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Distances with many ties and near-ties (equal in all but the bits
+    /// the key drops), zeros and infinities, entered in every pattern.
+    fn cases() -> impl Iterator<Item = (f32x8, f32x8)> {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        (0..4096).map(move |_| {
+            let t: [f32; WIDTH] = std::array::from_fn(|_| match next() % 6 {
+                0 => 0.0,
+                1 => f32::INFINITY,
+                2 => 1.0,
+                3 => f32::from_bits(1.0f32.to_bits() + (next() % 32) as u32),
+                _ => (next() % 1000) as f32 * 0.37,
+            });
+            let bits = (next() % 256) as u32;
+            let enters: [f32; WIDTH] =
+                std::array::from_fn(|s| f32::from_bits(if bits & (1 << s) != 0 { !0 } else { 0 }));
+            (f32x8::from(t), f32x8::from(enters))
+        })
+    }
+
+    #[test]
+    fn children_are_pushed_far_to_near_and_the_nearest_is_returned() {
+        let child: [u32; WIDTH] = std::array::from_fn(|s| 100 + s as u32);
+        for (t0, enters) in cases().filter(|(_, e)| e.to_bitmask().count_ones() >= 2) {
+            let keys = ordered_keys(t0, enters);
+            let n = enters.to_bitmask().count_ones() as usize;
+            let mut stack = Stack::new();
+            let (pushed, nearest) = stack.push_ordered(t0, enters, &child);
+            let want: Vec<u32> = keys[..n].iter().map(|k| child[(k & 7) as usize]).collect();
+            assert_eq!(pushed, &want[..n - 1]);
+            assert_eq!(nearest, want[n - 1]);
+            for k in keys[..n - 1].iter().rev() {
+                let (t, c) = stack.pop().unwrap();
+                assert_eq!((t.to_bits(), c), (k & !15, child[(k & 7) as usize]));
+                // Never past the child's own distance.
+                assert!(t <= t0.to_array()[(k & 7) as usize]);
+            }
+            assert!(stack.pop().is_none());
+        }
+    }
+
+    #[test]
+    fn a_full_stack_moves_to_the_heap_and_pops_in_order() {
+        let child: [u32; WIDTH] = std::array::from_fn(|s| s as u32);
+        let t0 = f32x8::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        let all = f32x8::from([f32::from_bits(!0); WIDTH]);
+        let mut stack = Stack::new();
+        let mut want = Vec::new();
+        for round in 0..40u32 {
+            let c = child.map(|s| s + 8 * round);
+            let (pushed, nearest) = stack.push_ordered(t0, all, &c);
+            assert_eq!(nearest, 8 * round);
+            want.extend_from_slice(pushed);
+        }
+        assert!(!stack.spill.is_empty());
+        while let Some((_, c)) = stack.pop() {
+            assert_eq!(Some(c), want.pop());
+        }
+        assert!(want.is_empty());
     }
 }
