@@ -3,7 +3,10 @@
 //! icosphere (random rays: origins uniform in [-1.2, 1.2]³, directions
 //! uniform on the sphere; camera rays: a 1024² pinhole image from (0, 0, 3))
 //! and the Cornell box (random rays). Closest hit and shadow (any hit), one
-//! and two threads; best of `--repeat` runs (default 5).
+//! and two threads; best of `--repeat` runs (default 5). Next to each
+//! rate, what the query tests per ray (nodes, leaves and packs of eight
+//! triangles, counted in an untimed pass): the tree's quality apart from
+//! the machine's speed.
 //!
 //! `-- --levels N` subdivides the icosphere N times (20·4^N triangles;
 //! default 8). `-- --dump DIR` also writes the triangles and rays as little-endian f32
@@ -17,7 +20,7 @@ mod common;
 
 use common::{camera_rays, cornell, icosphere, random_rays};
 use glam::Vec3;
-use radiant::render::accel::{Accel, Prim};
+use radiant::render::accel::{Accel, Prim, Visits};
 use radiant::render::geometry::Ray;
 use rayon::prelude::*;
 use std::io::Write;
@@ -63,6 +66,21 @@ fn measure(
     type Query<'a> = &'a (dyn Fn(&[Ray]) -> usize + Sync);
     let queries: [(&str, Query); 2] = [("closest", &closest), ("shadow", &shadow)];
     for (query, f) in queries {
+        // What the query tests per ray, counted in an untimed pass.
+        let mut v = Visits::default();
+        for r in rays {
+            match query {
+                "closest" => _ = accel.intersect_counted(r, &mut v),
+                _ => _ = accel.occluded_counted(r, None, &mut v),
+            }
+        }
+        let per_ray = |n: u64| n as f64 / rays.len() as f64;
+        let visits = format!(
+            "\"nodes_per_ray\": {:.2}, \"leaves_per_ray\": {:.2}, \"packs_per_ray\": {:.2}",
+            per_ray(v.nodes),
+            per_ray(v.leaves),
+            per_ray(v.packs)
+        );
         for threads in [1, 2] {
             if !filter.keeps(name, query, threads) {
                 continue;
@@ -75,7 +93,7 @@ fn measure(
                 })
             };
             println!(
-                "{{\"renderer\": \"radiant\", \"case\": \"{name}\", \"query\": \"{query}\", \"threads\": {threads}, \"rays\": {}, \"hits\": {hits}, \"seconds\": {secs:.6}, \"mrays_per_s\": {:.3}}}",
+                "{{\"renderer\": \"radiant\", \"case\": \"{name}\", \"query\": \"{query}\", \"threads\": {threads}, \"rays\": {}, \"hits\": {hits}, \"seconds\": {secs:.6}, \"mrays_per_s\": {:.3}, {visits}}}",
                 rays.len(),
                 rays.len() as f64 / secs / 1e6
             );

@@ -65,6 +65,9 @@ pub enum Leaf {
 /// out of line (a call, and the spills around it, for every leaf).
 pub trait LeafTest {
     fn closest(&mut self, leaf: Leaf, t_max: f32) -> Option<f32>;
+    /// Called for every node the search tests (for counts of a walk).
+    #[inline(always)]
+    fn node(&mut self) {}
 }
 
 /// What an any-hit search asks of each leaf it reaches: whether something
@@ -72,6 +75,9 @@ pub trait LeafTest {
 /// as [`LeafTest`].
 pub trait BlockTest {
     fn blocks(&mut self, leaf: Leaf) -> bool;
+    /// Called for every node the search tests (for counts of a walk).
+    #[inline(always)]
+    fn node(&mut self) {}
 }
 
 impl Leaf {
@@ -891,6 +897,7 @@ impl Bvh {
         loop {
             if current & LEAF == 0 {
                 let node = &self.nodes[current as usize];
+                leaf.node();
                 let (t0, enters) = br.test(node, t_best);
                 let mask = enters.to_bitmask();
                 if mask != 0 {
@@ -979,6 +986,7 @@ impl Bvh {
         loop {
             if current & LEAF == 0 {
                 let node = &self.nodes[current as usize];
+                leaf.node();
                 let mut mask = br.test(node, ray.t_max).1.to_bitmask();
                 if mask != 0 {
                     current = node.child[mask.trailing_zeros() as usize];

@@ -281,7 +281,13 @@ impl Accel {
     /// The closest hit along the ray, if any.
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        self.closest(ray, true)
+        self.closest(ray, true, Unseen)
+    }
+
+    /// [`Accel::intersect`], adding to `visits` what it tested: the rays
+    /// bench's measure of the tree.
+    pub fn intersect_counted(&self, ray: &Ray, visits: &mut Visits) -> Option<Hit> {
+        self.closest(ray, true, visits)
     }
 
     /// [`Accel::intersect`] in the tree alone, past the flat list (see
@@ -290,13 +296,13 @@ impl Accel {
     /// two find exactly what `intersect` finds.
     #[inline]
     pub fn intersect_tree(&self, ray: &Ray) -> Option<Hit> {
-        self.closest(ray, false)
+        self.closest(ray, false, Unseen)
     }
 
     /// The closest hit, in the flat list and the tree or (`flat` false) in
     /// the tree alone.
     #[inline(always)]
-    fn closest(&self, ray: &Ray, flat: bool) -> Option<Hit> {
+    fn closest(&self, ray: &Ray, flat: bool, visits: impl Visit) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let tr = TriRay::new(ray);
         let mut best = Hit {
@@ -331,6 +337,7 @@ impl Accel {
             tr: &tr,
             ray,
             best: &mut best,
+            visits,
         };
         if flat {
             bvh.closest(ray, &mut leaf);
@@ -425,6 +432,17 @@ impl Accel {
     /// to cancellation.
     #[inline]
     pub fn occluded(&self, ray: &Ray, skip: Option<u32>) -> bool {
+        self.any(ray, skip, Unseen)
+    }
+
+    /// [`Accel::occluded`], adding to `visits` what it tested (see
+    /// [`Accel::intersect_counted`]).
+    pub fn occluded_counted(&self, ray: &Ray, skip: Option<u32>, visits: &mut Visits) -> bool {
+        self.any(ray, skip, visits)
+    }
+
+    #[inline(always)]
+    fn any(&self, ray: &Ray, skip: Option<u32>, visits: impl Visit) -> bool {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
@@ -442,7 +460,7 @@ impl Accel {
         // is cleared of none), if there are any.
         let seg = (ray.t_max.is_finite() && !self.planes.is_empty())
             .then(|| planes::Segment::<F8>::new(V3::splat(ray.o), V3::splat(ray.d * ray.t_max)));
-        bvh.any(ray, Blocks::new(self, bvh, ray, skip, seg.as_ref()))
+        bvh.any(ray, Blocks::new(self, bvh, ray, skip, seg.as_ref(), visits))
     }
 
     /// [`Accel::occluded`] by the tree alone, past the flat list (see
@@ -452,7 +470,7 @@ impl Accel {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
-        bvh.any_in_tree(ray, Blocks::new(self, bvh, ray, skip, None))
+        bvh.any_in_tree(ray, Blocks::new(self, bvh, ray, skip, None, Unseen))
     }
 
     /// Whether something in `leaf` but `skip` blocks the ray, whose ends
@@ -613,34 +631,96 @@ fn flat_boxes(bvh: &Bvh, slots: &[Slot], cubes: &[BoxPrims]) -> (Vec<FlatBox>, V
     (boxes, boxed)
 }
 
+/// What a query tells of its walk: nothing for a render's queries
+/// ([`Unseen`], which compiles to nothing), or counts of what it tested
+/// ([`Visits`]), the measure of a tree's quality that does not depend on
+/// the machine's speed.
+trait Visit {
+    fn node(&mut self);
+    fn leaf(&mut self, accel: &Accel, leaf: Leaf);
+}
+
+/// No counts.
+struct Unseen;
+
+impl Visit for Unseen {
+    #[inline(always)]
+    fn node(&mut self) {}
+    #[inline(always)]
+    fn leaf(&mut self, _: &Accel, _: Leaf) {}
+}
+
+/// Counts of what queries tested, summed over queries (see
+/// [`Accel::intersect_counted`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Visits {
+    /// Nodes (eight boxes each).
+    pub nodes: u64,
+    /// Leaves: one or two packs, or an analytic primitive; a pack of the
+    /// flat list counts as a leaf of one, unless it holds only cubes'
+    /// triangles (tested as boxes, not counted).
+    pub leaves: u64,
+    /// Packs among those leaves (eight triangles each).
+    pub packs: u64,
+}
+
+impl Visit for &mut Visits {
+    #[inline(always)]
+    fn node(&mut self) {
+        self.nodes += 1;
+    }
+
+    #[inline(always)]
+    fn leaf(&mut self, accel: &Accel, leaf: Leaf) {
+        let packs = match leaf {
+            Leaf::Packs(first, n) => (first..first + n)
+                .filter(|&p| accel.boxed_lanes(p) as u32 != (1 << LANES) - 1)
+                .count(),
+            Leaf::Analytic(_) => 1,
+        };
+        if packs > 0 {
+            self.leaves += 1;
+            self.packs += matches!(leaf, Leaf::Packs(..)) as u64 * packs as u64;
+        }
+    }
+}
+
 /// [`Accel::closest_in_leaf`] as the closest-hit search's leaf test.
-struct Closest<'a> {
+struct Closest<'a, V> {
     accel: &'a Accel,
     bvh: &'a Bvh,
     tr: &'a TriRay,
     ray: &'a Ray,
     best: &'a mut Hit,
+    visits: V,
 }
 
-impl LeafTest for Closest<'_> {
+impl<V: Visit> LeafTest for Closest<'_, V> {
     #[inline(always)]
     fn closest(&mut self, leaf: Leaf, t_max: f32) -> Option<f32> {
+        self.visits.leaf(self.accel, leaf);
         self.accel
             .closest_in_leaf(self.bvh, self.tr, self.ray, leaf, t_max, self.best)
+    }
+
+    #[inline(always)]
+    fn node(&mut self) {
+        self.visits.node();
     }
 }
 
 /// [`Accel::blocks`] as the any-hit search's leaf test.
-struct Blocks<'a> {
+struct Blocks<'a, V> {
     accel: &'a Accel,
     bvh: &'a Bvh,
     tr: TriRay,
     ray: &'a Ray,
     skip: Option<u32>,
     seg: Option<&'a planes::Segment<F8>>,
+    visits: V,
 }
 
-impl<'a> Blocks<'a> {
+impl<'a, V> Blocks<'a, V> {
     #[inline(always)]
     fn new(
         accel: &'a Accel,
@@ -648,6 +728,7 @@ impl<'a> Blocks<'a> {
         ray: &'a Ray,
         skip: Option<u32>,
         seg: Option<&'a planes::Segment<F8>>,
+        visits: V,
     ) -> Self {
         Blocks {
             accel,
@@ -656,15 +737,22 @@ impl<'a> Blocks<'a> {
             ray,
             skip,
             seg,
+            visits,
         }
     }
 }
 
-impl BlockTest for Blocks<'_> {
+impl<V: Visit> BlockTest for Blocks<'_, V> {
     #[inline(always)]
     fn blocks(&mut self, leaf: Leaf) -> bool {
+        self.visits.leaf(self.accel, leaf);
         self.accel
             .blocks(self.bvh, &self.tr, self.ray, leaf, self.skip, self.seg)
+    }
+
+    #[inline(always)]
+    fn node(&mut self) {
+        self.visits.node();
     }
 }
 
@@ -780,6 +868,37 @@ mod tests {
             }
         }
         best
+    }
+
+    #[test]
+    fn counted_queries_find_what_the_others_find_and_count_the_walk() {
+        let (prims, spheres, disks) = soup(3000, 6);
+        let accel = Accel::build(prims, spheres, disks);
+        let mut rng = Pcg::new(11);
+        let (mut closest, mut shadow) = (Visits::default(), Visits::default());
+        let mut hits = 0;
+        for _ in 0..2000 {
+            let ray = Ray::new(v(&mut rng, 5.0), v(&mut rng, 1.0));
+            let before = closest;
+            let got = accel.intersect_counted(&ray, &mut closest);
+            let want = accel.intersect(&ray);
+            assert_eq!(got.map(|h| (h.t, h.prim)), want.map(|h| (h.t, h.prim)));
+            assert_eq!(
+                accel.occluded_counted(&ray, None, &mut shadow),
+                accel.occluded(&ray, None)
+            );
+            // Every query tests the root; a hit was found in a leaf.
+            assert!(closest.nodes > before.nodes);
+            if want.is_some() {
+                hits += 1;
+                assert!(closest.leaves > before.leaves);
+            }
+        }
+        assert!(hits > 500, "{hits} hits");
+        // A leaf holds at most two packs.
+        for c in [closest, shadow] {
+            assert!(c.packs > 0 && c.packs <= 2 * c.leaves, "{c:?}");
+        }
     }
 
     #[test]
