@@ -650,8 +650,9 @@ impl Visit for Unseen {
     fn leaf(&mut self, _: &Accel, _: Leaf) {}
 }
 
-/// Counts of what queries tested, summed over queries (see
-/// [`Accel::intersect_counted`]).
+/// Counts of what queries tested in the tree and the flat list, summed
+/// over queries (see [`Accel::intersect_counted`]); the cubes' boxes,
+/// which a query tests before them, are not counted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Visits {
     /// Nodes (eight boxes each).
@@ -672,16 +673,17 @@ impl Visit for &mut Visits {
 
     #[inline(always)]
     fn leaf(&mut self, accel: &Accel, leaf: Leaf) {
-        let packs = match leaf {
-            Leaf::Packs(first, n) => (first..first + n)
-                .filter(|&p| accel.boxed_lanes(p) as u32 != (1 << LANES) - 1)
-                .count(),
-            Leaf::Analytic(_) => 1,
+        let (tested, packs) = match leaf {
+            Leaf::Packs(first, n) => {
+                let packs = (first..first + n)
+                    .filter(|&p| accel.boxed_lanes(p) as u32 != (1 << LANES) - 1)
+                    .count() as u64;
+                (packs > 0, packs)
+            }
+            Leaf::Analytic(_) => (true, 0),
         };
-        if packs > 0 {
-            self.leaves += 1;
-            self.packs += matches!(leaf, Leaf::Packs(..)) as u64 * packs as u64;
-        }
+        self.leaves += tested as u64;
+        self.packs += packs;
     }
 }
 
