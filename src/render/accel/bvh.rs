@@ -1,9 +1,14 @@
 //! An eight-wide BVH: every node holds the boxes of up to eight children in
 //! structure-of-arrays form, so one ray tests all eight with a few AVX2
-//! instructions, and every leaf is a pack of up to eight triangles tested the
-//! same way (or one analytic primitive). It is collapsed from the binary BVH
-//! obvhs builds (PLOC), keeping obvhs's tree and replacing its traversal,
-//! which tests children four at a time and primitives one at a time.
+//! instructions, and every leaf is one or two packs of up to eight
+//! triangles tested the same way (or one analytic primitive). It is
+//! collapsed from the binary BVH obvhs builds (PLOC), keeping obvhs's tree
+//! and replacing its traversal, which tests children four at a time and
+//! primitives one at a time.
+//!
+//! The closest-hit search enters a node's children nearest first, ordered
+//! without branches (`Stack::push_ordered`); the any-hit search does not
+//! order them, since any blocker ends it.
 //!
 //! Triangles so large that many rays hit them (the walls of a room around
 //! a detailed mesh) are kept out of the tree, in a flat list of packs that
