@@ -934,9 +934,10 @@ impl Bvh {
                         }
                         nearest
                     };
-                    // A leaf of two packs is ten cache lines, and the
-                    // second pack's test would ask for its lines only after
-                    // the first's: asked for now, they arrive together.
+                    // The leaf's first pack is asked for now, all five of
+                    // its lines at once, rather than line by line as the
+                    // test reaches them. (Asking for a second pack too made
+                    // no difference this machine could measure.)
                     if current & LEAF != 0 {
                         self.prefetch(current);
                     }
