@@ -76,14 +76,17 @@ impl<'a> Kernel<'a> {
             Lanes::Scalar => None,
             _ => PacketScene::new(scene, settings),
         };
-        let wide = match lanes {
-            Lanes::Auto => Lanes::avx512(),
-            Lanes::Sixteen => {
-                assert!(Lanes::avx512(), "sixteen lanes need a CPU with AVX-512");
-                true
-            }
-            _ => false,
-        };
+        // (Without a packet scene there are no lanes to be wide: the scalar
+        // loop runs whatever was asked for.)
+        let wide = packet.is_some()
+            && match lanes {
+                Lanes::Auto => Lanes::avx512(),
+                Lanes::Sixteen => {
+                    assert!(Lanes::avx512(), "sixteen lanes need a CPU with AVX-512");
+                    true
+                }
+                _ => false,
+            };
         let tile = match &packet {
             Some(_) => choose_packet(settings, wide),
             None => choose(scene, settings),

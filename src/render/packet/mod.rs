@@ -1171,31 +1171,39 @@ mod tests {
     /// scalar queries find.
     #[test]
     fn the_packet_loop_renders_the_scalar_loops_image_at_every_scale() {
-        for (s, t) in [
-            (1e-4, 0.0),
-            (1e5, 0.0),
-            (1.0, 1e4),
-            (1e-4, 1e-2),
-            (1e3, 1e6),
-        ] {
-            let at = |x: f64, y: f64, z: f64| serde_json::json!([x * s + t, y * s + t, z * s]);
-            // A cube on a floor under a light, seen from above at a slant.
-            let scene = serde_json::json!({
-                "camera": {"type": "perspective", "from": at(0.0, -4.0, 1.5), "to": at(0.0, 0.0, 0.3), "up": [0, 0, 1], "fov": 35, "resolution": [48, 48]},
-                "materials": {"m": {"type": "diffuse", "albedo": 0.7}},
-                "shapes": [
-                    {"type": "quad", "material": "m", "transform": [{"scale": 5.0 * s}, {"translate": at(0.0, 0.0, 0.0)}]},
-                    {"type": "cube", "material": "m", "transform": [{"scale": 0.5 * s}, {"rotate": {"axis": [0, 0, 1], "angle": 30}}, {"translate": at(0.0, 0.0, 0.5)}]},
-                    {"type": "quad", "emission": 4, "transform": [{"scale": 0.6 * s}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": at(0.5, -0.5, 3.0)}]}
-                ]
-            });
-            let scene = build(&scene.to_string());
+        for &(s, t) in SCALES {
+            let scene = build(&at_scale(s, t));
             assert!(
                 scene.accel.tree_bounds().is_none(),
                 "scale {s:e}, offset {t:e}"
             );
             renders_the_scalar_loops_image(&scene);
         }
+    }
+
+    /// Scales and offsets of [`at_scale`]'s scenes.
+    const SCALES: &[(f64, f64)] = &[
+        (1e-4, 0.0),
+        (1e5, 0.0),
+        (1.0, 1e4),
+        (1e-4, 1e-2),
+        (1e3, 1e6),
+    ];
+
+    /// A cube on a floor under a light, seen from above at a slant, scaled
+    /// by `s` and moved by `t` (along x and y).
+    fn at_scale(s: f64, t: f64) -> String {
+        let at = |x: f64, y: f64, z: f64| serde_json::json!([x * s + t, y * s + t, z * s]);
+        serde_json::json!({
+            "camera": {"type": "perspective", "from": at(0.0, -4.0, 1.5), "to": at(0.0, 0.0, 0.3), "up": [0, 0, 1], "fov": 35, "resolution": [48, 48]},
+            "materials": {"m": {"type": "diffuse", "albedo": 0.7}},
+            "shapes": [
+                {"type": "quad", "material": "m", "transform": [{"scale": 5.0 * s}, {"translate": at(0.0, 0.0, 0.0)}]},
+                {"type": "cube", "material": "m", "transform": [{"scale": 0.5 * s}, {"rotate": {"axis": [0, 0, 1], "angle": 30}}, {"translate": at(0.0, 0.0, 0.5)}]},
+                {"type": "quad", "emission": 4, "transform": [{"scale": 0.6 * s}, {"rotate": {"axis": [1, 0, 0], "angle": 180}}, {"translate": at(0.5, -0.5, 3.0)}]}
+            ]
+        })
+        .to_string()
     }
 
     /// A scene without a triangle has nothing the lanes could read their
@@ -1245,11 +1253,29 @@ mod tests {
         renders_the_scalar_loops_image(&tree);
     }
 
-    fn renders_the_scalar_loops_image(scene: &super::super::Scene) {
-        let mut widths = vec![Lanes::Eight];
-        if Lanes::avx512() {
-            widths.push(Lanes::Sixteen);
+    /// The scenes the tests above render with eight lanes, for sixteen.
+    #[test]
+    #[cfg_attr(not(host_avx512), ignore = "this CPU has no AVX-512")]
+    fn sixteen_lanes_render_the_scalar_loops_image() {
+        assert!(Lanes::avx512(), "this CPU has no AVX-512");
+        let mut scenes = vec![
+            build(bundled("cornell-box").unwrap()),
+            build(&with_a_folded_pair()),
+            build(&with_a_triangle_first(bundled("cornell-box").unwrap())),
+            mesh_box(),
+            mesh_only(),
+        ];
+        scenes.extend(SCALES.iter().map(|&(s, t)| build(&at_scale(s, t))));
+        for scene in &scenes {
+            renders_the_scalar_loops_image_with(scene, &[Lanes::Sixteen]);
         }
+    }
+
+    fn renders_the_scalar_loops_image(scene: &super::super::Scene) {
+        renders_the_scalar_loops_image_with(scene, &[Lanes::Eight]);
+    }
+
+    fn renders_the_scalar_loops_image_with(scene: &super::super::Scene, widths: &[Lanes]) {
         // With a target error, Sobol's samples come from two randomizations
         // and the film keeps their difference (the cap of 4 spp comes
         // first).
@@ -1282,7 +1308,7 @@ mod tests {
                     };
                     render(scene, &settings, &options, &mut NoObserver).film
                 };
-                for &lanes in &widths {
+                for &lanes in widths {
                     let kernel = super::super::tile::Kernel::new(scene, &settings, lanes);
                     let want = if lanes == Lanes::Eight { 8 } else { 16 };
                     assert_eq!(kernel.lanes(), want, "the scene renders with packets");
@@ -1292,7 +1318,7 @@ mod tests {
                 assert!(total > 0.0, "the scene is lit");
                 assert_eq!(scalar.spp, 4);
                 assert_eq!(scalar.is_grouped(), target_error.is_some());
-                for &lanes in &widths {
+                for &lanes in widths {
                     let packet = run(lanes);
                     assert_eq!(packet.is_grouped(), target_error.is_some());
                     let mut differ = 0;

@@ -98,19 +98,13 @@ fn avx2_lanes_agree_with_scalar_arithmetic() {
 
 #[cfg(target_arch = "x86_64")]
 #[test]
+#[cfg_attr(not(host_avx512), ignore = "this CPU has no AVX-512")]
 fn avx512_lanes_agree_with_scalar_arithmetic() {
     #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
     fn run() {
         agrees::<avx512::Avx512>();
     }
-    if std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx512vl")
-        && std::arch::is_x86_feature_detected!("avx512bw")
-        && std::arch::is_x86_feature_detected!("avx512dq")
-    {
-        // SAFETY: the CPU has the features `run` is compiled for.
-        unsafe { run() };
-    } else {
-        eprintln!("this CPU has no AVX-512: only the AVX2 lanes were checked");
-    }
+    assert!(crate::render::Lanes::avx512(), "this CPU has no AVX-512");
+    // SAFETY: the CPU has the features `run` is compiled for.
+    unsafe { run() };
 }
