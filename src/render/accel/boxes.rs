@@ -23,8 +23,9 @@
 
 use super::{word_of, LANES};
 use crate::render::geometry::gamma;
+use crate::render::simd::scalar::{Scalar, F1, M1, U1};
 use crate::render::simd::{Float, Mask, Simd, Uint, V3};
-use glam::{DMat3, DMat4, DVec3};
+use glam::{DMat3, DMat4, DVec3, Vec3};
 
 /// What the scene builder knows of a cube it turned into triangles.
 #[derive(Clone, Copy, Debug)]
@@ -65,6 +66,11 @@ pub struct FlatBox {
     /// Each triangle's word in the packs (see `Accel::pack_words`), by
     /// face · 2 + (the second of the face), zero past the twelfth.
     words: [u32; 16],
+    /// The same centre and matrices by column, four floats each (the last
+    /// zero), for the one-ray test's four-wide registers (`axes_one`).
+    c4: [f32; 4],
+    cols: [[f32; 4]; 3],
+    cols_abs: [[f32; 4]; 3],
 }
 
 impl FlatBox {
@@ -91,13 +97,18 @@ impl FlatBox {
         for (w, &l) in words.iter_mut().zip(&lanes) {
             *w = word_of(l as usize / LANES, l as usize % LANES);
         }
+        let a_abs = a.map(|r| r.map(f32::abs));
+        let col = |m: &[[f32; 3]; 3], j: usize| [m[0][j], m[1][j], m[2][j], 0.0];
         Some(FlatBox {
             c: c.to_array(),
             a,
-            a_abs: a.map(|r| r.map(f32::abs)),
+            a_abs,
             flip,
             first: p.first,
             words,
+            c4: [c.x, c.y, c.z, 0.0],
+            cols: std::array::from_fn(|j| col(&a, j)),
+            cols_abs: std::array::from_fn(|j| col(&a_abs, j)),
         })
     }
 }
@@ -130,8 +141,44 @@ fn row<S: Simd>(r: &[f32; 3], v: V3<S::F>) -> S::F {
     S::F::splat(r[0]) * v.x + S::F::splat(r[1]) * v.y + S::F::splat(r[2]) * v.z
 }
 
+/// Each lane's ray in a box's frame, and per axis where it crosses the
+/// slab's two planes (nearer, farther) and the bound on their error: what
+/// `finish` makes `Slabs` of.
+struct Axes<S: Simd> {
+    o: V3<S::F>,
+    d: V3<S::F>,
+    near: [S::F; 3],
+    far: [S::F; 3],
+    dt: [S::F; 3],
+}
+
 #[inline(always)]
 fn slabs<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>) -> Slabs<S> {
+    finish(axes::<S>(b, o, d))
+}
+
+/// [`slabs`] of one ray, its three axes side by side in one register where
+/// there are four-wide registers: the same operations in the same order,
+/// so the same bits (`one_ray_slabs_are_the_lanes_slabs` checks). None if
+/// the ray cannot meet the box in (0, `t_max`): it misses the box, or the
+/// box is behind it or past `t_max` (then neither query finds anything,
+/// and what tells which face is where is not worked out).
+#[inline(always)]
+fn slabs_one(b: &FlatBox, o: Vec3, d: Vec3, t_max: f32) -> Option<Slabs<Scalar>> {
+    #[cfg(target_arch = "x86_64")]
+    let a = axes_one(b, o, d);
+    #[cfg(not(target_arch = "x86_64"))]
+    let a = axes::<Scalar>(b, V3::splat(o), V3::splat(d));
+    // As `finish` computes them. A hit is at t_near or t_far, above a
+    // bound that is not negative, so both need t_near ≤ t_far, t_far > 0
+    // and t_near < t_max (false where any is NaN, as the queries' tests).
+    let t_near = a.near[0].max(a.near[1]).max(a.near[2]).0;
+    let t_far = a.far[0].min(a.far[1]).min(a.far[2]).0;
+    (t_near <= t_far && t_far > 0.0 && t_near < t_max).then(|| finish(a))
+}
+
+#[inline(always)]
+fn axes<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>) -> Axes<S> {
     let one = S::F::splat(1.0);
     // Relative to the centre first: far from the origin, A·o would cancel
     // two large numbers; o − c is exact for a nearby ray.
@@ -169,6 +216,79 @@ fn slabs<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>) -> Slabs<S> {
         // subtraction and the division add two roundings of t itself.
         dt[axis] = S::F::splat(gamma(7)) * row::<S>(&b.a_abs[axis], qa) * inv.abs();
     }
+    Axes {
+        o: ol,
+        d: dl,
+        near,
+        far,
+        dt,
+    }
+}
+
+/// [`axes`] of one ray in SSE: a row of the matrix applied to a vector is
+/// the columns scaled by its coordinates and summed, lane by lane the same
+/// products and sums; `minps`/`maxps` return their second operand where
+/// the first is not smaller (larger), as `F1::min`/`max` do.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn axes_one(b: &FlatBox, o: Vec3, d: Vec3) -> Axes<Scalar> {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE is part of x86-64; the loads read four floats of arrays
+    // of four.
+    unsafe {
+        let ld = |v: &[f32; 4]| _mm_loadu_ps(v.as_ptr());
+        let lane = |v: __m128, i: i32| -> __m128 {
+            match i {
+                0 => _mm_shuffle_ps::<0x00>(v, v),
+                1 => _mm_shuffle_ps::<0x55>(v, v),
+                _ => _mm_shuffle_ps::<0xaa>(v, v),
+            }
+        };
+        let apply = |m: &[[f32; 4]; 3], v: __m128| {
+            let x = _mm_mul_ps(ld(&m[0]), lane(v, 0));
+            let y = _mm_mul_ps(ld(&m[1]), lane(v, 1));
+            let z = _mm_mul_ps(ld(&m[2]), lane(v, 2));
+            _mm_add_ps(_mm_add_ps(x, y), z)
+        };
+        let q = _mm_sub_ps(_mm_setr_ps(o.x, o.y, o.z, 0.0), ld(&b.c4));
+        let ol = apply(&b.cols, q);
+        let dl = apply(&b.cols, _mm_setr_ps(d.x, d.y, d.z, 0.0));
+        let one = _mm_set1_ps(1.0);
+        let inv = _mm_div_ps(one, dl);
+        let lo = _mm_mul_ps(_mm_sub_ps(_mm_set1_ps(-1.0), ol), inv);
+        let hi = _mm_mul_ps(_mm_sub_ps(one, ol), inv);
+        let sign = _mm_set1_ps(-0.0);
+        let qa = _mm_andnot_ps(sign, q);
+        let dt = _mm_mul_ps(
+            _mm_mul_ps(_mm_set1_ps(gamma(7)), apply(&b.cols_abs, qa)),
+            _mm_andnot_ps(sign, inv),
+        );
+        let f = |v: __m128| {
+            let mut a = [0.0f32; 4];
+            _mm_storeu_ps(a.as_mut_ptr(), v);
+            [F1(a[0]), F1(a[1]), F1(a[2])]
+        };
+        let (o3, d3) = (f(ol), f(dl));
+        Axes {
+            o: V3::new(o3[0], o3[1], o3[2]),
+            d: V3::new(d3[0], d3[1], d3[2]),
+            near: f(_mm_min_ps(lo, hi)),
+            far: f(_mm_max_ps(lo, hi)),
+            dt: f(dt),
+        }
+    }
+}
+
+/// Where each lane's ray enters and leaves the box, of its slabs.
+#[inline(always)]
+fn finish<S: Simd>(a: Axes<S>) -> Slabs<S> {
+    let Axes {
+        o: ol,
+        d: dl,
+        near,
+        far,
+        dt,
+    } = a;
     let t_near = near[0].max(near[1]).max(near[2]);
     let t_far = far[0].min(far[1]).min(far[2]);
     let near0 = near[0].eq(t_near);
@@ -271,7 +391,28 @@ pub struct BoxHit<S: Simd> {
 /// The first hit of each lane's ray (o, d) on box `b` below `t_max`.
 #[inline(always)]
 pub fn closest<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F) -> BoxHit<S> {
-    let s = slabs::<S>(b, o, d);
+    hit_of(b, &slabs::<S>(b, o, d), t_max)
+}
+
+/// [`closest`] of one ray (o, d): what a lane of it finds.
+#[inline(always)]
+pub fn closest_one(b: &FlatBox, o: Vec3, d: Vec3, t_max: f32) -> BoxHit<Scalar> {
+    match slabs_one(b, o, d, t_max) {
+        Some(s) => hit_of(b, &s, F1(t_max)),
+        None => BoxHit {
+            hit: M1(false),
+            t: F1(0.0),
+            word: U1(0),
+            k: U1(0),
+            b1: F1(0.0),
+            b2: F1(0.0),
+        },
+    }
+}
+
+/// The first hit below `t_max` of rays whose slabs are `s`.
+#[inline(always)]
+fn hit_of<S: Simd>(b: &FlatBox, s: &Slabs<S>, t_max: S::F) -> BoxHit<S> {
     let zero = S::F::zero();
     let crosses = s.t_near.le(s.t_far);
     let entry = s.t_near.gt(s.dt_near);
@@ -292,7 +433,7 @@ pub fn closest<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F) -> B
     let is0 = either::<S>(entry, s.near0, s.far0);
     let is1 = either::<S>(entry, s.near1, s.far1);
     let pos = either::<S>(entry, s.near_pos, s.far_pos);
-    let (k, b1, b2) = face::<S>(b, &s, t, is0, is1, pos);
+    let (k, b1, b2) = face::<S>(b, s, t, is0, is1, pos);
     out.word = lookup::<S>(&b.words, k);
     (out.k, out.b1, out.b2) = (k, b1, b2);
     out
@@ -304,7 +445,19 @@ pub fn closest<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F) -> B
 /// `skip`, as its triangles' tests would find.
 #[inline(always)]
 pub fn blocks<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F, skip: S::U) -> S::M {
-    let s = slabs::<S>(b, o, d);
+    blocked(b, &slabs::<S>(b, o, d), t_max, skip)
+}
+
+/// [`blocks`] of one ray (o, d).
+#[inline(always)]
+pub fn blocks_one(b: &FlatBox, o: Vec3, d: Vec3, t_max: f32, skip: u32) -> bool {
+    slabs_one(b, o, d, t_max).is_some_and(|s| blocked(b, &s, F1(t_max), U1(skip)).0)
+}
+
+/// Whether box `b` but `skip` blocks rays whose slabs are `s` before
+/// `t_max`.
+#[inline(always)]
+fn blocked<S: Simd>(b: &FlatBox, s: &Slabs<S>, t_max: S::F, skip: S::U) -> S::M {
     let crosses = s.t_near.le(s.t_far);
     let entry = crosses & s.t_near.gt(s.dt_near) & s.t_near.lt(t_max);
     let exit = crosses & s.t_far.gt(s.dt_far) & s.t_far.lt(t_max);
@@ -315,8 +468,8 @@ pub fn blocks<S: Simd>(b: &FlatBox, o: V3<S::F>, d: V3<S::F>, t_max: S::F, skip:
     if (own & (entry | exit)).none() {
         return entry | exit;
     }
-    let (kn, _, _) = face::<S>(b, &s, s.t_near, s.near0, s.near1, s.near_pos);
-    let (kf, _, _) = face::<S>(b, &s, s.t_far, s.far0, s.far1, s.far_pos);
+    let (kn, _, _) = face::<S>(b, s, s.t_near, s.near0, s.near1, s.near_pos);
+    let (kf, _, _) = face::<S>(b, s, s.t_far, s.far0, s.far1, s.far_pos);
     (entry & !(first + kn).eq(skip)) | (exit & !(first + kf).eq(skip))
 }
 
@@ -325,8 +478,6 @@ mod tests {
     use super::*;
     use crate::render::geometry::Ray;
     use crate::render::shape::TriRay;
-    use crate::render::simd::scalar::{Scalar, F1, U1};
-    use glam::Vec3;
 
     /// The twelve triangles of a cube under `m`, as the scene builder
     /// makes them (wound with their face's normal), and its `BoxPrims`.
@@ -361,6 +512,88 @@ mod tests {
             swapped,
         };
         (tris, p)
+    }
+
+    /// The one-ray tests find what one lane finds, and their slabs are the
+    /// lanes' to the bit, NaN or not: for rays in every direction, along
+    /// the box's axes (zero components, infinite reciprocals), from its
+    /// planes and its centre, at every scale; so a shadow or closest-hit
+    /// query finds what its lane of the packet loop finds.
+    #[test]
+    fn one_ray_slabs_are_the_lanes_slabs() {
+        let mut rng = crate::render::sampler::Pcg::new(17);
+        let mut r = || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - Vec3::ONE;
+        let bits = |v: F1| v.0.to_bits();
+        let (mut checked, mut hits) = (0, 0);
+        for (scale, offset, turned) in [(1.0, 0.0, true), (1e-4, 0.0, false), (1e5, 1e5, true)] {
+            let rot = if turned {
+                DMat4::from_rotation_z(0.5) * DMat4::from_rotation_x(1.1)
+            } else {
+                DMat4::IDENTITY
+            };
+            let m = DMat4::from_translation(DVec3::splat(offset))
+                * rot
+                * DMat4::from_scale(DVec3::new(0.4, 1.3, 0.7) * scale);
+            let b = FlatBox::new(&cube(m).1, std::array::from_fn(|k| k as u32)).unwrap();
+            let c = Vec3::splat(offset as f32);
+            let s = scale as f32;
+            for i in 0..3000 {
+                let o = match i % 4 {
+                    0 => c,
+                    1 => c + Vec3::new(0.4, 0.0, 0.0) * s,
+                    _ => c + r() * (3.0 * s),
+                };
+                let d = match i % 3 {
+                    0 => r().normalize_or(Vec3::Y),
+                    1 => [Vec3::X, -Vec3::Y, Vec3::Z, Vec3::ZERO][i % 4],
+                    _ => Vec3::new(r().x, 0.0, -1.0).normalize(),
+                };
+                let lanes = slabs::<Scalar>(&b, V3::splat(o), V3::splat(d));
+                let (ov, dv) = (V3::splat(o), V3::splat(d));
+                for t_max in [f32::INFINITY, 2.0 * s, 0.3 * s] {
+                    let (h1, hl) = (
+                        closest_one(&b, o, d, t_max),
+                        closest::<Scalar>(&b, ov, dv, F1(t_max)),
+                    );
+                    assert_eq!(h1.hit, hl.hit, "o {o} d {d} t_max {t_max}");
+                    if hl.hit.0 {
+                        let h =
+                            |h: &BoxHit<Scalar>| (bits(h.t), h.k, h.word, bits(h.b1), bits(h.b2));
+                        assert_eq!(h(&h1), h(&hl), "o {o} d {d} t_max {t_max}");
+                    }
+                    for skip in [u32::MAX, 3, 8] {
+                        assert_eq!(
+                            blocks_one(&b, o, d, t_max, skip),
+                            blocks::<Scalar>(&b, ov, dv, F1(t_max), U1(skip)).0,
+                            "o {o} d {d} t_max {t_max} skip {skip}"
+                        );
+                    }
+                }
+                let Some(one) = slabs_one(&b, o, d, f32::INFINITY) else {
+                    let (t0, t1) = (lanes.t_near.0, lanes.t_far.0);
+                    let meets = t0 <= t1 && t1 > 0.0 && t0 < f32::INFINITY;
+                    assert!(!meets, "o {o} d {d} scale {scale}");
+                    continue;
+                };
+                let f = |s: &Slabs<Scalar>| {
+                    [s.o.x, s.o.y, s.o.z, s.d.x, s.d.y, s.d.z]
+                        .into_iter()
+                        .chain([s.t_near, s.t_far, s.dt_near, s.dt_far])
+                        .map(bits)
+                        .collect::<Vec<_>>()
+                };
+                let m = |s: &Slabs<Scalar>| {
+                    [s.near0, s.near1, s.far0, s.far1, s.near_pos, s.far_pos].map(|m| m.0)
+                };
+                assert_eq!(f(&one), f(&lanes), "o {o} d {d} scale {scale}");
+                assert_eq!(m(&one), m(&lanes), "o {o} d {d} scale {scale}");
+                checked += 1;
+                hits += closest_one(&b, o, d, f32::INFINITY).hit.0 as u32;
+            }
+        }
+        // Half the rays reach the box (the rest test the early miss), and
+        // nearly all of those hit it.
+        assert!(checked > 3000 && hits > 3000, "{checked} {hits}");
     }
 
     /// At every scale and far from the origin, a ray's box hit is where its

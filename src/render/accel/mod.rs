@@ -28,7 +28,6 @@ pub use planes::PlanePack;
 use super::geometry::Ray;
 use super::shape::{Disk, Sphere, TriRay};
 use super::simd::avx2::F8;
-use super::simd::scalar::{Scalar, F1, U1};
 use super::simd::V3;
 use bvh::{BlockTest, BuildPrim, Bvh, Leaf, LeafTest};
 use glam::{Vec3, Vec3A};
@@ -313,9 +312,8 @@ impl Accel {
             word: u32::MAX,
         };
         if flat {
-            let (o, d) = (V3::splat(ray.o), V3::splat(ray.d));
             for b in &self.boxes {
-                let h = boxes::closest::<Scalar>(b, o, d, F1(best.t));
+                let h = boxes::closest_one(b, ray.o, ray.d, best.t);
                 if h.hit.0 {
                     best = Hit {
                         t: h.t.0,
@@ -446,13 +444,11 @@ impl Accel {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
-        let (o, d) = (V3::splat(ray.o), V3::splat(ray.d));
-        let skip_id = U1(skip.unwrap_or(u32::MAX));
-        let t_max = F1(ray.t_max);
+        let skip_id = skip.unwrap_or(u32::MAX);
         if self
             .boxes
             .iter()
-            .any(|b| boxes::blocks::<Scalar>(b, o, d, t_max, skip_id).0)
+            .any(|b| boxes::blocks_one(b, ray.o, ray.d, ray.t_max, skip_id))
         {
             return true;
         }
