@@ -21,28 +21,28 @@ pub struct TriRay {
 impl TriRay {
     #[inline]
     pub fn new(ray: &Ray) -> Self {
+        // The axis of the largest |d| (z where y and z tie, y where x and
+        // y do), picked without branches: a random direction's would miss
+        // a third of the time.
         let a = ray.d.abs();
-        let kz = if a.x > a.y {
-            if a.x > a.z {
-                0
-            } else {
-                2
-            }
-        } else if a.y > a.z {
-            1
-        } else {
-            2
-        };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        if ray.d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let dz = ray.d[kz];
+        let x_over_y = a.x > a.y;
+        let x_wins = x_over_y && a.x > a.z;
+        let y_wins = !x_over_y && a.y > a.z;
+        let kz = (!x_wins as usize) * (2 - y_wins as usize);
+        let d = ray.d.to_array();
+        let dz = d[kz];
+        // x and y follow z cyclically, swapped where d points down z (the
+        // winding is kept).
+        let (next, after) = ([1, 2, 0][kz], [2, 0, 1][kz]);
+        let neg = dz < 0.0;
+        let (kx, ky) = (
+            if neg { after } else { next },
+            if neg { next } else { after },
+        );
         TriRay {
             o: ray.o,
             k: [kx, ky, kz],
-            s: Vec3::new(ray.d[kx] / dz, ray.d[ky] / dz, 1.0 / dz),
+            s: Vec3::new(d[kx] / dz, d[ky] / dz, 1.0 / dz),
         }
     }
 
@@ -270,6 +270,41 @@ mod tests {
             let tr = TriRay::new(&ray);
             let hit = fan.iter().any(|t| tr.intersect(t, f32::INFINITY).is_some());
             assert!(hit, "ray through {target:?} from {o:?} slipped through");
+        }
+    }
+
+    /// The shear's z is the axis of the largest |d|, the later of tied
+    /// axes but for x over y, and (x, y, z) keep their cyclic order where
+    /// d points up z and are swapped where it points down: ties, zeros and
+    /// signs, every case.
+    #[test]
+    fn the_shear_takes_the_largest_axis_and_keeps_the_winding() {
+        let values = [0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 2.0];
+        for x in values {
+            for y in values {
+                for z in values {
+                    let a = Vec3::new(x, y, z).abs();
+                    let kz = match () {
+                        _ if a.x > a.y && a.x > a.z => 0,
+                        _ if a.x > a.y => 2,
+                        _ if a.y > a.z => 1,
+                        _ => 2,
+                    };
+                    let ray = Ray {
+                        o: Vec3::ZERO,
+                        d: Vec3::new(x, y, z),
+                        t_max: f32::INFINITY,
+                    };
+                    let k = TriRay::new(&ray).k;
+                    let cyclic = [(kz + 1) % 3, (kz + 2) % 3, kz];
+                    let want = if [x, y, z][kz] < 0.0 {
+                        [cyclic[1], cyclic[0], kz]
+                    } else {
+                        cyclic
+                    };
+                    assert_eq!(k, want, "d ({x}, {y}, {z})");
+                }
+            }
         }
     }
 
