@@ -1256,7 +1256,7 @@ mod tests {
     /// The scenes the tests above render with eight lanes, for sixteen.
     #[test]
     #[cfg_attr(not(host_avx512), ignore = "this CPU has no AVX-512")]
-    fn sixteen_lanes_render_the_scalar_loops_image() {
+    fn avx512_sixteen_lanes_render_the_scalar_loops_image() {
         assert!(Lanes::avx512(), "this CPU has no AVX-512");
         let mut scenes = vec![
             build(bundled("cornell-box").unwrap()),
