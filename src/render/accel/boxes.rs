@@ -13,7 +13,10 @@
 //!
 //! The test is written once, for lanes of any width ([`Simd`]), and the
 //! scalar queries run it with one lane, so a lane of the packet loop finds
-//! exactly the hit the scalar query finds.
+//! exactly the hit the scalar query finds. Their one ray's three axes are
+//! first worked side by side in one SSE register (`axes_one`, the same
+//! operations in the same order), and a box the ray cannot meet is left
+//! there, before the face it would enter by is worked out.
 //!
 //! A box is one closed surface, so nothing slips between its faces. Its
 //! hit is where the ray enters it, or, for a ray that starts inside or on
