@@ -21,9 +21,9 @@ pub struct TriRay {
 impl TriRay {
     #[inline]
     pub fn new(ray: &Ray) -> Self {
-        // The axis of the largest |d| (z where y and z tie, y where x and
-        // y do), picked without branches: a random direction's would miss
-        // a third of the time.
+        // The axis of the largest |d| (the last of tied axes), picked
+        // without branches: a random direction's would miss a third of
+        // the time.
         let a = ray.d.abs();
         let x_over_y = a.x > a.y;
         let x_wins = x_over_y && a.x > a.z;
@@ -273,10 +273,10 @@ mod tests {
         }
     }
 
-    /// The shear's z is the axis of the largest |d|, the later of tied
-    /// axes but for x over y, and (x, y, z) keep their cyclic order where
-    /// d points up z and are swapped where it points down: ties, zeros and
-    /// signs, every case.
+    /// The shear's z is the axis of the largest |d|, the last of tied
+    /// axes (as the nested ifs it replaced chose), and (x, y, z) keep their
+    /// cyclic order where d points up z and are swapped where it points
+    /// down: ties, zeros and signs, every case.
     #[test]
     fn the_shear_takes_the_largest_axis_and_keeps_the_winding() {
         let values = [0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 2.0];
