@@ -507,6 +507,39 @@ impl Collapse<'_> {
         self.counts.get(k)[0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
     }
 
+    /// The slots binary node `k` takes as a wide node's child: a leaf's
+    /// ([`Collapse::leaf_slots`]), or one.
+    fn slots(&self, k: usize) -> usize {
+        if self.is_leaf(k) {
+            self.leaf_slots(k)
+        } else {
+            1
+        }
+    }
+
+    /// The index in `kids` of the largest binary node for which `open`
+    /// holds, if any.
+    fn largest(&self, kids: &[usize], open: impl Fn(usize) -> bool) -> Option<usize> {
+        kids.iter()
+            .enumerate()
+            .filter(|&(_, &k)| open(k))
+            .max_by(|a, b| self.area(*a.1).total_cmp(&self.area(*b.1)))
+            .map(|(i, _)| i)
+    }
+
+    /// Whether binary node `k` holds triangles alone, more than a pack's
+    /// worth, and each of its children at most a pack's worth.
+    fn halves_fill_packs(&self, k: usize) -> bool {
+        let [all, analytic] = self.counts.get(k).map(|c| c as usize);
+        !self.b2.nodes[k].is_leaf()
+            && analytic == 0
+            && all > LANES
+            && self.children(k).iter().all(|&c| {
+                let [all, analytic] = self.counts.get(c).map(|c| c as usize);
+                analytic == 0 && all <= LANES
+            })
+    }
+
     /// The primitives under binary node `k`.
     fn prims_under(&self, k: usize, out: &mut Vec<u32>) {
         let n = &self.b2.nodes[k];
@@ -549,9 +582,10 @@ impl Collapse<'_> {
     ///
     /// A node takes `n2`'s children and keeps opening the largest child too
     /// big for a leaf (Wald et al.'s greedy collapse) while it has fewer
-    /// than eight. Leaves are never split further: a pack costs one test
-    /// whether it holds one triangle or eight, and fuller packs are less
-    /// memory for a ray to wait for.
+    /// than eight. Slots left free then go to the halves of two-pack leaves
+    /// that fill a pack each. Leaves are never split into more packs: a
+    /// pack costs one test whether it holds one triangle or eight, and
+    /// fuller packs are less memory for a ray to wait for.
     fn plan(&mut self, n2: usize) -> Size {
         let index = self.plans.len();
         let mut kids: Vec<usize> = if self.b2.nodes[n2].is_leaf() {
@@ -560,28 +594,26 @@ impl Collapse<'_> {
             self.children(n2).to_vec()
         };
         while kids.len() < WIDTH {
-            let open = kids
-                .iter()
-                .enumerate()
-                .filter(|(_, &k)| !self.is_leaf(k))
-                .max_by(|a, b| self.area(*a.1).total_cmp(&self.area(*b.1)))
-                .map(|(i, _)| i);
-            let Some(i) = open else { break };
+            let Some(i) = self.largest(&kids, |k| !self.is_leaf(k)) else {
+                break;
+            };
+            let k = kids.swap_remove(i);
+            kids.extend(self.children(k));
+        }
+        // Slots still free: the largest two-pack leaves whose halves fill a
+        // pack each are split into those halves, a slot and a box each. The
+        // tree is no deeper and holds the same packs, but a ray that meets
+        // one half no longer tests the other.
+        while kids.iter().map(|&k| self.slots(k)).sum::<usize>() < WIDTH {
+            let Some(i) = self.largest(&kids, |k| self.halves_fill_packs(k)) else {
+                break;
+            };
             let k = kids.swap_remove(i);
             kids.extend(self.children(k));
         }
         // Past eight slots (analytic primitives each take one), the leaves
         // with the most get nodes of their own.
-        let slots: Vec<usize> = kids
-            .iter()
-            .map(|&k| {
-                if self.is_leaf(k) {
-                    self.leaf_slots(k)
-                } else {
-                    1
-                }
-            })
-            .collect();
+        let slots: Vec<usize> = kids.iter().map(|&k| self.slots(k)).collect();
         let mut boxed = vec![false; kids.len()];
         while (0..kids.len())
             .map(|i| if boxed[i] { 1 } else { slots[i] })
@@ -1045,10 +1077,11 @@ impl Bvh {
     }
 
     /// The expected cost of a random ray crossing the scene's box by the
-    /// surface area heuristic, in tests (a node, a leaf or a flat pack
-    /// counts 1): every flat pack, then Σ over the tree's nodes and leaves
-    /// of their area over the scene's. What the build minimizes, and a
-    /// measure of the structure that does not depend on the machine.
+    /// surface area heuristic, in tests (a node, a pack or an analytic
+    /// primitive counts 1): every flat pack, then Σ over the tree's nodes
+    /// and leaves of their tests times their area over the scene's. What
+    /// the build minimizes, and a measure of the structure that does not
+    /// depend on the machine.
     pub fn sah_cost(&self) -> f64 {
         let flat = (self.flat
             + if self.nodes.is_empty() {
@@ -1077,9 +1110,16 @@ impl Bvh {
             .flat_map(|n| {
                 (0..WIDTH)
                     .filter(|&s| n.child[s] != EMPTY)
-                    .map(|s| n.bounds(s))
+                    .map(|s| (n.bounds(s), n.child[s]))
             })
-            .map(|(a, b)| half_area(a, b))
+            .map(|((a, b), c)| {
+                let packs = if c & (LEAF | ANALYTIC | TWO) == LEAF | TWO {
+                    2.0
+                } else {
+                    1.0
+                };
+                packs * half_area(a, b)
+            })
             .sum();
         flat + (root_area + children) / scene_area
     }
@@ -1337,6 +1377,38 @@ mod tests {
                 std::array::from_fn(|s| f32::from_bits(if bits & (1 << s) != 0 { !0 } else { 0 }));
             (f32x8::from(t), f32x8::from(enters))
         })
+    }
+
+    /// Twelve clusters of eight small triangles, far apart: more than a
+    /// node's slots. The greedy collapse stops at leaves of two clusters (a
+    /// pack each), six of them; the two free slots then go to the halves
+    /// of two of those leaves. No node with a free slot keeps a leaf of two
+    /// packs whose halves would fill one each.
+    #[test]
+    fn free_slots_split_two_pack_leaves_into_their_packs() {
+        let mut prims = Vec::new();
+        for c in 0..12 {
+            let o = Vec3::new((c % 4) as f32, (c / 4) as f32, 0.0) * 10.0;
+            for t in 0..8 {
+                let a = o + Vec3::new(t as f32 * 0.1, 0.0, 0.0);
+                let tri = [a, a + Vec3::X * 0.05, a + Vec3::Y * 0.05];
+                let aabb = Aabb::from_points(&tri.map(Into::into));
+                prims.push(BuildPrim {
+                    aabb,
+                    tri: Some(tri),
+                });
+            }
+        }
+        let bvh = Bvh::build(prims, |_| false);
+        assert_eq!((bvh.flat_len(), bvh.packs.len()), (0, 12));
+        let two = |c: u32| c & (LEAF | ANALYTIC | TWO) == LEAF | TWO;
+        for n in &bvh.nodes {
+            let used = n.child.iter().filter(|&&c| c != EMPTY).count();
+            assert!(
+                used == WIDTH || !n.child.iter().any(|&c| two(c)),
+                "a node with {used} slots used keeps a two-pack leaf"
+            );
+        }
     }
 
     #[test]
