@@ -941,7 +941,12 @@ impl Bvh {
                     let rest = mask & (mask - 1);
                     current = if rest == 0 {
                         // One child entered (most often, low in the tree):
-                        // nothing to order.
+                        // nothing to order. Kept apart from two, although
+                        // which of the two comes is close to a coin toss:
+                        // the chain from a node's arrival to the next
+                        // node's address is what a ray waits on, and a
+                        // shared path (ordering one child as if two)
+                        // lengthened it, 8% slower for camera rays.
                         node.child[mask.trailing_zeros() as usize]
                     } else if rest & (rest - 1) == 0 {
                         // Two: one comparison.
