@@ -45,6 +45,12 @@ const ANALYTIC: u32 = 1 << 30;
 const TWO: u32 = 1 << 29;
 const INDEX: u32 = TWO - 1;
 
+/// Whether child slot value `child` is a leaf of two packs.
+#[inline(always)]
+fn two_packs(child: u32) -> bool {
+    child & (LEAF | ANALYTIC | TWO) == LEAF | TWO
+}
+
 /// Triangles a leaf may hold: two packs. A subtree of nine to sixteen is
 /// cheaper as two packs tested one after the other than as a node of two
 /// packs (a node test, then a pack test for each child box entered, which
@@ -942,9 +948,9 @@ impl Bvh {
                     current = if rest == 0 {
                         // One child entered (most often, low in the tree):
                         // nothing to order. Kept apart from two, although
-                        // which of the two comes is close to a coin toss:
-                        // the chain from a node's arrival to the next
-                        // node's address is what a ray waits on, and a
+                        // whether one or two were entered is close to a
+                        // coin toss: the chain from a node's arrival to the
+                        // next node's address is what a ray waits on, and a
                         // shared path (ordering one child as if two)
                         // lengthened it, 8% slower for camera rays.
                         node.child[mask.trailing_zeros() as usize]
@@ -1118,12 +1124,8 @@ impl Bvh {
                     .map(|s| (n.bounds(s), n.child[s]))
             })
             .map(|((a, b), c)| {
-                let packs = if c & (LEAF | ANALYTIC | TWO) == LEAF | TWO {
-                    2.0
-                } else {
-                    1.0
-                };
-                packs * half_area(a, b)
+                let tests = if two_packs(c) { 2.0 } else { 1.0 };
+                tests * half_area(a, b)
             })
             .sum();
         flat + (root_area + children) / scene_area
@@ -1406,11 +1408,10 @@ mod tests {
         }
         let bvh = Bvh::build(prims, |_| false);
         assert_eq!((bvh.flat_len(), bvh.packs.len()), (0, 12));
-        let two = |c: u32| c & (LEAF | ANALYTIC | TWO) == LEAF | TWO;
         for n in &bvh.nodes {
             let used = n.child.iter().filter(|&&c| c != EMPTY).count();
             assert!(
-                used == WIDTH || !n.child.iter().any(|&c| two(c)),
+                used == WIDTH || !n.child.iter().any(|&c| two_packs(c)),
                 "a node with {used} slots used keeps a two-pack leaf"
             );
         }
