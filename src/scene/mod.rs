@@ -191,10 +191,27 @@ fn shape_type(text: &str) -> Option<String> {
         #[serde(rename = "type")]
         kind: Option<String>,
     }
+    if let Some(kind) = leading_type(text) {
+        return Some(kind.to_owned());
+    }
     if !text.trim_start().starts_with('{') {
         return None;
     }
     serde_json::from_str::<Tagged>(text).ok()?.kind
+}
+
+/// The `type` of an object that names it first, as scenes usually do, read
+/// without scanning the rest: a mesh's text is mostly its millions of
+/// numbers, and skipping them was 9% of loading a 1.31M-triangle mesh box.
+/// `text` is valid JSON (a slice the document's parse cut out), so only
+/// JSON whitespace can lie between its tokens. A key or value with escapes
+/// is left to the full parse.
+fn leading_type(text: &str) -> Option<&str> {
+    let rest = text.trim_start().strip_prefix('{')?.trim_start();
+    let rest = rest.strip_prefix("\"type\"")?.trim_start();
+    let rest = rest.strip_prefix(':')?.trim_start().strip_prefix('"')?;
+    let kind = &rest[..rest.find('"')?];
+    (!kind.contains('\\')).then_some(kind)
 }
 
 /// A `mesh` shape read from its text straight into its arrays.

@@ -185,3 +185,31 @@ fn materials_build_with_their_defaults() {
     );
     assert!(!m("paint").is_delta() && m("mirror").is_delta());
 }
+
+/// The shortcut for a `type` named first gives what the full parse gives,
+/// and leaves every other spelling to it.
+#[test]
+fn a_leading_type_is_read_as_the_full_parse_reads_it() {
+    let cases = [
+        (
+            r#"{"type": "mesh", "positions": [[0,0,0]], "indices": []}"#,
+            Some("mesh"),
+        ),
+        ("{\n\t\"type\"\r\n :\"sphere\" }", Some("sphere")),
+        (r#"{"material": "white", "type": "mesh"}"#, None),
+        (r#"{"type": "me\u0073h"}"#, None),
+        (r#"{"\u0074ype": "mesh"}"#, None),
+        (r#"{"type": 3}"#, None),
+        (r#"[{"type": "mesh"}]"#, None),
+        ("{}", None),
+    ];
+    for (text, leading) in cases {
+        assert_eq!(leading_type(text), leading, "{text}");
+        let full = serde_json::from_str::<serde_json::Value>(text)
+            .unwrap()
+            .get("type")
+            .and_then(|t| t.as_str())
+            .map(str::to_owned);
+        assert_eq!(shape_type(text), full, "{text}");
+    }
+}
