@@ -2,9 +2,9 @@
 //! structure-of-arrays form, so one ray tests all eight with a few AVX2
 //! instructions, and every leaf is one or two packs of up to eight
 //! triangles tested the same way (or one analytic primitive). It is
-//! collapsed from the binary BVH obvhs builds (PLOC), keeping obvhs's tree
-//! and replacing its traversal, which tests children four at a time and
-//! primitives one at a time.
+//! collapsed from a binary tree in obvhs's form ([`Bvh2`]) built by the
+//! binned SAH ([`super::sah`]), and replaces obvhs's traversal, which tests
+//! children four at a time and primitives one at a time.
 //!
 //! The closest-hit search enters a node's children nearest first, ordered
 //! without branches (`Stack::push_ordered`); the any-hit search does not
@@ -18,9 +18,10 @@
 //!
 //! Collapse: a node takes its binary node's two children and keeps opening
 //! the child of largest surface area until it has eight (Wald et al.'s
-//! greedy collapse); a binary leaf (at most eight primitives, by obvhs's
-//! SAH leaf collapse) becomes one pack slot plus one slot per analytic
-//! primitive.
+//! greedy collapse); a binary subtree of at most two packs' worth of
+//! primitives becomes a leaf, one slot for its packs plus one per analytic
+//! primitive, and free slots then take the two packs of such leaves apart
+//! (see [`Collapse::plan`]).
 
 use super::pack::{TriPack, LANES};
 use crate::render::geometry::Ray;
@@ -285,11 +286,7 @@ impl Bvh {
     fn tree(&mut self, prims: &[BuildPrim], ids: Option<&[u32]>) {
         // One primitive per binary leaf: the collapse below decides which
         // subtrees become packs.
-        let params = obvhs::BvhBuildParams {
-            max_prims_per_leaf: 1,
-            ..obvhs::BvhBuildParams::fast_build()
-        };
-        let bvh2 = obvhs::bvh2::builder::build_bvh2(prims, params, &mut Default::default());
+        let bvh2 = super::sah::build(prims);
         let counts = subtree_counts(&bvh2, prims);
         let mut c = Collapse {
             b2: &bvh2,

@@ -18,6 +18,7 @@ pub mod boxes;
 mod bvh;
 mod pack;
 pub mod planes;
+mod sah;
 
 use boxes::in_cube;
 pub use boxes::{BoxPrims, FlatBox};
