@@ -32,11 +32,12 @@
 
 use super::bvh::BuildPrim;
 use super::pack::LANES;
-use glam::{IVec4, Vec3A, Vec4};
+use glam::{BVec4A, IVec4, Vec3A, Vec4};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::node::Bvh2Node;
 use obvhs::bvh2::Bvh2;
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// Bins per axis (fewer for a range of fewer than `BINS / 2` primitives).
 const BINS: usize = 32;
@@ -223,10 +224,18 @@ fn build_to(prims: &[BuildPrim], sah_depth: u32) -> Bvh2 {
         || (Bounds::EMPTY, Bounds::EMPTY),
         |a, b| (a.0.union(b.0), a.1.union(b.1)),
     );
-    let mut nodes = vec![Bvh2Node::default(); 2 * n - 1];
-    let (root, rest) = nodes.split_at_mut(1);
+    // Not filled first: the subtrees write each node once, on the threads
+    // that build them (a million primitives' nodes are 80 MB, which one
+    // thread filling them would first have to fault in alone).
+    let mut nodes = Vec::with_capacity(2 * n - 1);
+    let (root, rest) = nodes.spare_capacity_mut()[..2 * n - 1].split_at_mut(1);
     let (node, height) = subtree(&mut refs, 0, bounds, cent, rest, 1, 0, sah_depth);
-    root[0] = node;
+    root[0].write(node);
+    // SAFETY: the root is written above and `subtree` writes all of
+    // `rest`: each call writes its two children's nodes and gives them
+    // disjoint ranges of exactly 2m − 2 nodes for their m primitives (a
+    // single primitive, m = 1, takes none).
+    unsafe { nodes.set_len(2 * n - 1) };
     let primitive_indices = refs.par_iter().map(Ref::id).collect();
     let mut bvh = Bvh2 {
         nodes,
@@ -259,7 +268,7 @@ fn subtree(
     first: u32,
     bounds: Bounds,
     cent: Bounds,
-    out: &mut [Bvh2Node],
+    out: &mut [MaybeUninit<Bvh2Node>],
     base: u32,
     depth: u32,
     sah_depth: u32,
@@ -302,8 +311,8 @@ fn subtree(
     } else {
         (left(), right())
     };
-    pair[0] = l;
-    pair[1] = r;
+    pair[0].write(l);
+    pair[1].write(r);
     (Bvh2Node::new(bounds.aabb(), 0, base), 1 + hl.max(hr))
 }
 
@@ -405,25 +414,30 @@ fn median_split(refs: &mut [Ref], cent: &Bounds) -> Split {
 
 /// Moves the refs `left` holds for before the others: how many it holds
 /// for, and the boxes of the two sides' doubled centres.
+///
+/// The side the SAH puts a ref on is close to a coin toss for a branch
+/// predictor, so nothing here branches on it: each ref in turn is swapped
+/// with the first ref past the left side (refs before that point are left
+/// ones, refs from it up to the one in hand right ones), and the point
+/// moves past it when it is a left one. The icosphere's glTF load spent
+/// half as long partitioning this way as with a branch on each side.
 fn partition(refs: &mut [Ref], left: impl Fn(&Ref) -> bool) -> (usize, Bounds, Bounds) {
     let (mut cl, mut cr) = (Bounds::EMPTY, Bounds::EMPTY);
-    let (mut i, mut j) = (0, refs.len());
-    loop {
-        while i < j && left(&refs[i]) {
-            let c = refs[i].centre2();
-            cl.grow(c, c);
-            i += 1;
-        }
-        while i < j && !left(&refs[j - 1]) {
-            let c = refs[j - 1].centre2();
-            cr.grow(c, c);
-            j -= 1;
-        }
-        if i >= j {
-            return (i, cl, cr);
-        }
-        refs.swap(i, j - 1);
+    let mut end = 0;
+    for i in 0..refs.len() {
+        let r = refs[i];
+        let l = left(&r);
+        let c = r.centre2();
+        let to_left = BVec4A::splat(l);
+        cl.lo = Vec4::select(to_left, cl.lo.min(c), cl.lo);
+        cl.hi = Vec4::select(to_left, cl.hi.max(c), cl.hi);
+        cr.lo = Vec4::select(to_left, cr.lo, cr.lo.min(c));
+        cr.hi = Vec4::select(to_left, cr.hi, cr.hi.max(c));
+        refs[i] = refs[end];
+        refs[end] = r;
+        end += l as usize;
     }
+    (end, cl, cr)
 }
 
 #[cfg(test)]
@@ -506,6 +520,29 @@ mod tests {
         // 2 levels, then the median's at most ⌈log₂ 7168⌉ = 13, then the
         // leaves'.
         assert!(depth <= 2 + 13 + 1, "nested, median below 2: depth {depth}");
+    }
+
+    #[test]
+    fn partition_moves_each_ref_to_its_side_and_bounds_both_sides() {
+        for n in [0usize, 1, 2, 7, 64, 1000] {
+            let mut refs: Vec<Ref> = (0..n as u32)
+                .map(|i| {
+                    let p = Vec3::new((i * 37 % 101) as f32, (i % 13) as f32, -(i as f32));
+                    Ref::new(&prim(p, p + 1.0).aabb, i)
+                })
+                .collect();
+            // A side for each ref that follows no pattern of the order.
+            let left = |r: &Ref| r.id().wrapping_mul(0x9e37_79b9) >> 31 == 0;
+            let (m, cl, cr) = partition(&mut refs, left);
+            assert!(refs[..m].iter().all(left) && !refs[m..].iter().any(left));
+            let mut ids: Vec<u32> = refs.iter().map(Ref::id).collect();
+            ids.sort_unstable();
+            assert!(ids.iter().copied().eq(0..n as u32), "n = {n}: refs lost");
+            for (side, b) in [(&refs[..m], cl), (&refs[m..], cr)] {
+                let (_, want) = bounds_of(side);
+                assert_eq!((b.lo, b.hi), (want.lo, want.hi));
+            }
+        }
     }
 
     #[test]
