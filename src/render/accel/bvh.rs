@@ -24,13 +24,13 @@
 //! (see [`Collapse::plan`]).
 
 use super::pack::{TriPack, LANES};
+use super::sah::Counts;
 use crate::render::geometry::Ray;
 use glam::Vec3;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use rayon::prelude::*;
 use std::mem::MaybeUninit;
-use std::sync::atomic::{AtomicU64, Ordering};
 use wide::f32x8;
 
 /// Children of a node.
@@ -286,8 +286,7 @@ impl Bvh {
     fn tree(&mut self, prims: &[BuildPrim], ids: Option<&[u32]>) {
         // One primitive per binary leaf: the collapse below decides which
         // subtrees become packs.
-        let bvh2 = super::sah::build(prims);
-        let counts = subtree_counts(&bvh2, prims);
+        let (bvh2, counts) = super::sah::build(prims);
         let mut c = Collapse {
             b2: &bvh2,
             prims,
@@ -419,7 +418,8 @@ struct Collapse<'a> {
     prims: &'a [BuildPrim],
     /// The primitive id of each index into `prims` (None: the same).
     ids: Option<&'a [u32]>,
-    counts: &'a Counts,
+    /// What is under each binary node ([`super::sah::build`]'s).
+    counts: &'a [Counts],
     /// The index of the tree's first node, which `plans` and `sizes` start
     /// at.
     first_node: usize,
@@ -507,7 +507,7 @@ impl Collapse<'_> {
     /// Whether binary node `k` is a leaf of the wide tree: few enough
     /// primitives for two packs and its analytic slots.
     fn is_leaf(&self, k: usize) -> bool {
-        self.counts.get(k)[0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
+        self.counts[k][0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
     }
 
     /// The slots binary node `k` takes as a wide node's child: a leaf's
@@ -533,12 +533,12 @@ impl Collapse<'_> {
     /// Whether binary node `k` holds triangles alone, more than a pack's
     /// worth, and each of its children at most a pack's worth.
     fn halves_fill_packs(&self, k: usize) -> bool {
-        let [all, analytic] = self.counts.get(k).map(|c| c as usize);
+        let [all, analytic] = self.counts[k].map(|c| c as usize);
         !self.b2.nodes[k].is_leaf()
             && analytic == 0
             && all > LANES
             && self.children(k).iter().all(|&c| {
-                let [all, analytic] = self.counts.get(c).map(|c| c as usize);
+                let [all, analytic] = self.counts[c].map(|c| c as usize);
                 analytic == 0 && all <= LANES
             })
     }
@@ -563,14 +563,14 @@ impl Collapse<'_> {
     /// The slots leaf `k` takes: one for its triangles, one per analytic
     /// primitive.
     fn leaf_slots(&self, k: usize) -> usize {
-        let [all, analytic] = self.counts.get(k).map(|c| c as usize);
+        let [all, analytic] = self.counts[k].map(|c| c as usize);
         analytic + (analytic < all) as usize
     }
 
     /// What leaf `k` holds: its packs (none, one, or two past a pack's
     /// worth of triangles) and analytic primitives.
     fn leaf_size(&self, k: usize) -> Size {
-        let [all, analytic] = self.counts.get(k).map(|c| c as usize);
+        let [all, analytic] = self.counts[k].map(|c| c as usize);
         let tris = all - analytic;
         Size {
             nodes: 0,
@@ -797,109 +797,6 @@ impl Collapse<'_> {
             }
         }
         slots.into_iter()
-    }
-}
-
-/// The primitive counts under every node of a binary tree: all, and
-/// analytic ones, each node's written once (so relaxed atomics suffice:
-/// they are plain stores, and make the writes from several threads safe).
-struct Counts(Vec<AtomicU64>);
-
-impl Counts {
-    #[inline]
-    fn get(&self, k: usize) -> [u32; 2] {
-        let c = self.0[k].load(Ordering::Relaxed);
-        [c as u32, (c >> 32) as u32]
-    }
-}
-
-/// Binary subtrees this many levels below the root are counted each on one
-/// thread (2¹⁰ of them, plenty to share): above, the two halves in
-/// parallel.
-const COUNT_SPLIT_DEPTH: u32 = 10;
-
-/// [`Counts`] of the binary tree `b2` over `prims`.
-fn subtree_counts(b2: &Bvh2, prims: &[BuildPrim]) -> Counts {
-    let counts = Counts(
-        (0..b2.nodes.len())
-            .into_par_iter()
-            .map(|_| AtomicU64::new(0))
-            .collect(),
-    );
-    if b2.nodes.is_empty() {
-        return counts;
-    }
-    // (A mesh has no analytic primitive: then none is looked up, a read
-    // per primitive in the tree's order, far apart in memory.)
-    let any_analytic = prims.par_iter().any(|p| p.tri.is_none());
-    let c = SubtreeCounter {
-        b2,
-        prims,
-        any_analytic,
-        counts: &counts,
-    };
-    c.count(0, 0);
-    counts
-}
-
-struct SubtreeCounter<'a> {
-    b2: &'a Bvh2,
-    prims: &'a [BuildPrim],
-    any_analytic: bool,
-    counts: &'a Counts,
-}
-
-impl SubtreeCounter<'_> {
-    /// Counts binary node `k` (at `depth`) and its subtree; returns its
-    /// counts.
-    fn count(&self, k: usize, depth: u32) -> [u32; 2] {
-        let n = &self.b2.nodes[k];
-        if n.is_leaf() || depth >= COUNT_SPLIT_DEPTH {
-            return self.count_serial(k);
-        }
-        let f = n.first_index as usize;
-        let (a, b) = rayon::join(|| self.count(f, depth + 1), || self.count(f + 1, depth + 1));
-        self.store(k, [a[0] + b[0], a[1] + b[1]])
-    }
-
-    /// [`SubtreeCounter::count`] on this thread, depth first with a stack
-    /// of (node, children done): a tree may be deeper than the machine
-    /// stack would allow a recursion.
-    fn count_serial(&self, root: usize) -> [u32; 2] {
-        let mut stack = vec![(root, false)];
-        while let Some((k, done)) = stack.pop() {
-            let n = &self.b2.nodes[k];
-            if n.is_leaf() {
-                self.store(k, self.leaf(n));
-            } else if done {
-                let f = n.first_index as usize;
-                let (a, b) = (self.counts.get(f), self.counts.get(f + 1));
-                self.store(k, [a[0] + b[0], a[1] + b[1]]);
-            } else {
-                let f = n.first_index as usize;
-                stack.extend([(k, true), (f, false), (f + 1, false)]);
-            }
-        }
-        self.counts.get(root)
-    }
-
-    fn leaf(&self, n: &obvhs::bvh2::node::Bvh2Node) -> [u32; 2] {
-        let first = n.first_index as usize;
-        let ids = &self.b2.primitive_indices[first..first + n.prim_count as usize];
-        let analytic = match self.any_analytic {
-            true => ids
-                .iter()
-                .filter(|&&p| self.prims[p as usize].tri.is_none())
-                .count(),
-            false => 0,
-        };
-        [n.prim_count, analytic as u32]
-    }
-
-    fn store(&self, k: usize, c: [u32; 2]) -> [u32; 2] {
-        let packed = c[0] as u64 | (c[1] as u64) << 32;
-        self.counts.0[k].store(packed, Ordering::Relaxed);
-        c
     }
 }
 

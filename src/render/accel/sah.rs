@@ -49,7 +49,7 @@ const PAR_SPLIT: usize = 1 << 12;
 const SAH_DEPTH: u32 = 64;
 
 /// A primitive's box, with its index in the bits of `lo.w` ([`Ref::new`]);
-/// `hi.w` is 0.
+/// `hi.w` is 1 for an analytic primitive, 0 for a triangle.
 #[derive(Clone, Copy)]
 struct Ref {
     lo: Vec4,
@@ -62,11 +62,15 @@ struct Ref {
 const ID_TAG: u32 = 1 << 30;
 
 impl Ref {
-    fn new(aabb: &Aabb, id: u32) -> Self {
+    fn new(aabb: &Aabb, id: u32, analytic: bool) -> Self {
         Ref {
             lo: aabb.min.extend(f32::from_bits(ID_TAG | id)),
-            hi: aabb.max.extend(0.0),
+            hi: aabb.max.extend(analytic as u32 as f32),
         }
+    }
+
+    fn analytic(&self) -> bool {
+        self.hi.w != 0.0
     }
 
     fn id(&self) -> u32 {
@@ -206,19 +210,25 @@ struct Split {
     right: (Bounds, Bounds),
 }
 
-/// Builds the binary tree over `prims` (at least one).
-pub fn build(prims: &[BuildPrim]) -> Bvh2 {
+/// The primitives under a node of the binary tree: all of them, and the
+/// analytic ones among them.
+pub type Counts = [u32; 2];
+
+/// Builds the binary tree over `prims` (at least one), with the [`Counts`]
+/// under each of its nodes (by node index), which the collapse decides
+/// leaves by.
+pub fn build(prims: &[BuildPrim]) -> (Bvh2, Vec<Counts>) {
     build_to(prims, SAH_DEPTH)
 }
 
 /// [`build`], splitting by the SAH down to `sah_depth` levels.
-fn build_to(prims: &[BuildPrim], sah_depth: u32) -> Bvh2 {
+fn build_to(prims: &[BuildPrim], sah_depth: u32) -> (Bvh2, Vec<Counts>) {
     let n = prims.len();
     assert!(n > 0 && n < 1 << 29, "{n} primitives");
     let mut refs: Vec<Ref> = prims
         .par_iter()
         .enumerate()
-        .map(|(i, p)| Ref::new(&p.aabb, i as u32))
+        .map(|(i, p)| Ref::new(&p.aabb, i as u32, p.tri.is_none()))
         .collect();
     let (bounds, cent) = refs.par_chunks(PAR_BIN).map(bounds_of).reduce(
         || (Bounds::EMPTY, Bounds::EMPTY),
@@ -228,22 +238,48 @@ fn build_to(prims: &[BuildPrim], sah_depth: u32) -> Bvh2 {
     // that build them (a million primitives' nodes are 80 MB, which one
     // thread filling them would first have to fault in alone).
     let mut nodes = Vec::with_capacity(2 * n - 1);
+    let mut counts = Vec::with_capacity(2 * n - 1);
     let (root, rest) = nodes.spare_capacity_mut()[..2 * n - 1].split_at_mut(1);
-    let (node, height) = subtree(&mut refs, 0, bounds, cent, rest, 1, 0, sah_depth);
-    root[0].write(node);
-    // SAFETY: the root is written above and `subtree` writes all of
-    // `rest`: each call writes its two children's nodes and gives them
-    // disjoint ranges of exactly 2m − 2 nodes for their m primitives (a
+    let (root_counts, rest_counts) = counts.spare_capacity_mut()[..2 * n - 1].split_at_mut(1);
+    let out = Out {
+        nodes: rest,
+        counts: rest_counts,
+        base: 1,
+    };
+    let top = subtree(&mut refs, 0, bounds, cent, out, 0, sah_depth);
+    root[0].write(top.node);
+    root_counts[0].write(top.counts);
+    // SAFETY: the root's node and counts are written above, and `subtree`
+    // writes all of `out`: each call writes its two children's and gives
+    // them disjoint ranges of exactly 2m − 2 for their m primitives (a
     // single primitive, m = 1, takes none).
-    unsafe { nodes.set_len(2 * n - 1) };
+    unsafe {
+        nodes.set_len(2 * n - 1);
+        counts.set_len(2 * n - 1);
+    }
     let primitive_indices = refs.par_iter().map(Ref::id).collect();
     let mut bvh = Bvh2 {
         nodes,
         primitive_indices,
         ..Default::default()
     };
-    bvh.max_depth = bvh.max_depth.max(height as usize);
-    bvh
+    bvh.max_depth = bvh.max_depth.max(top.height as usize);
+    (bvh, counts)
+}
+
+/// Where a subtree writes its root's descendants: their nodes and counts,
+/// the first of them at node index `base`.
+struct Out<'a> {
+    nodes: &'a mut [MaybeUninit<Bvh2Node>],
+    counts: &'a mut [MaybeUninit<Counts>],
+    base: u32,
+}
+
+/// A subtree's root, its counts, and its height.
+struct Sub {
+    node: Bvh2Node,
+    counts: Counts,
+    height: u32,
 }
 
 /// The boxes around a range's primitives and around their doubled centres.
@@ -259,24 +295,25 @@ fn bounds_of(refs: &[Ref]) -> (Bounds, Bounds) {
 
 /// The subtree over `refs` (the first is primitive `first` of the whole
 /// order), whose boxes are `bounds` and doubled centres `cent`, at `depth`
-/// (split by the SAH above `sah_depth`): its root's node, returned, and its
-/// height; the root's descendants are written to `out` (2n − 2 nodes, the
-/// first at index `base`).
-#[allow(clippy::too_many_arguments)]
+/// (split by the SAH above `sah_depth`): its root, returned, whose
+/// descendants are written to `out` (2n − 2 of them).
 fn subtree(
     refs: &mut [Ref],
     first: u32,
     bounds: Bounds,
     cent: Bounds,
-    out: &mut [MaybeUninit<Bvh2Node>],
-    base: u32,
+    out: Out,
     depth: u32,
     sah_depth: u32,
-) -> (Bvh2Node, u32) {
+) -> Sub {
     let n = refs.len();
-    debug_assert_eq!(out.len(), 2 * n - 2);
+    debug_assert!(out.nodes.len() == 2 * n - 2 && out.counts.len() == 2 * n - 2);
     if n == 1 {
-        return (Bvh2Node::new(bounds.aabb(), 1, first), 1);
+        return Sub {
+            node: Bvh2Node::new(bounds.aabb(), 1, first),
+            counts: [1, refs[0].analytic() as u32],
+            height: 1,
+        };
     }
     let s = if n <= LANES {
         // One pack whatever the split: any will do.
@@ -290,30 +327,40 @@ fn subtree(
         median_split(refs, &cent)
     };
     let m = s.m;
-    let (pair, rest) = out.split_at_mut(2);
-    let (lo_out, hi_out) = rest.split_at_mut(2 * m - 2);
+    let (pair, rest) = out.nodes.split_at_mut(2);
+    let (lo_nodes, hi_nodes) = rest.split_at_mut(2 * m - 2);
+    let (pair_counts, rest) = out.counts.split_at_mut(2);
+    let (lo_counts, hi_counts) = rest.split_at_mut(2 * m - 2);
+    let lo_out = Out {
+        nodes: lo_nodes,
+        counts: lo_counts,
+        base: out.base + 2,
+    };
+    let hi_out = Out {
+        nodes: hi_nodes,
+        counts: hi_counts,
+        base: out.base + 2 * m as u32,
+    };
     let (refs_l, refs_r) = refs.split_at_mut(m);
-    let (base_l, base_r) = (base + 2, base + 2 * m as u32);
     let first_r = first + m as u32;
     let d = depth + 1;
-    let mut left = move || {
-        subtree(
-            refs_l, first, s.left.0, s.left.1, lo_out, base_l, d, sah_depth,
-        )
-    };
-    let mut right = move || {
-        subtree(
-            refs_r, first_r, s.right.0, s.right.1, hi_out, base_r, d, sah_depth,
-        )
-    };
-    let ((l, hl), (r, hr)) = if n > PAR_SPLIT {
+    let left = move || subtree(refs_l, first, s.left.0, s.left.1, lo_out, d, sah_depth);
+    let right = move || subtree(refs_r, first_r, s.right.0, s.right.1, hi_out, d, sah_depth);
+    let (l, r) = if n > PAR_SPLIT {
         rayon::join(left, right)
     } else {
         (left(), right())
     };
-    pair[0].write(l);
-    pair[1].write(r);
-    (Bvh2Node::new(bounds.aabb(), 0, base), 1 + hl.max(hr))
+    let counts = [l.counts[0] + r.counts[0], l.counts[1] + r.counts[1]];
+    pair[0].write(l.node);
+    pair[1].write(r.node);
+    pair_counts[0].write(l.counts);
+    pair_counts[1].write(r.counts);
+    Sub {
+        node: Bvh2Node::new(bounds.aabb(), 0, out.base),
+        counts,
+        height: 1 + l.height.max(r.height),
+    }
 }
 
 /// The least-cost split between bins with at most `most` refs on either
@@ -455,14 +502,19 @@ mod tests {
         }
     }
 
-    /// Every node's box holds its children's, every primitive is in one
-    /// leaf, and the tree takes 2n − 1 nodes; returns the depth.
-    fn check(b: &Bvh2, prims: &[BuildPrim]) -> usize {
+    /// Every node's box holds its children's and its counts are the
+    /// primitives under it, every primitive is in one leaf, and the tree
+    /// takes 2n − 1 nodes; returns the depth. (The test primitives are
+    /// analytic: they have no triangle.)
+    fn check((b, counts): &(Bvh2, Vec<Counts>), prims: &[BuildPrim]) -> usize {
         assert_eq!(b.nodes.len(), 2 * prims.len() - 1);
+        assert_eq!(counts.len(), b.nodes.len());
         let mut seen = vec![false; prims.len()];
-        let mut stack = vec![(0usize, 1usize)];
+        // (node, depth, whether its subtree is done)
+        let mut stack = vec![(0usize, 1usize, false)];
+        let mut under = vec![0u32; b.nodes.len()];
         let mut depth = 0;
-        while let Some((k, d)) = stack.pop() {
+        while let Some((k, d, done)) = stack.pop() {
             depth = depth.max(d);
             let n = &b.nodes[k];
             if n.prim_count > 0 {
@@ -472,12 +524,21 @@ mod tests {
                 seen[id] = true;
                 assert_eq!(n.aabb.min, prims[id].aabb.min);
                 assert_eq!(n.aabb.max, prims[id].aabb.max);
+                under[k] = 1;
+                assert_eq!(counts[k], [1, 1]);
                 continue;
             }
-            for c in [n.first_index as usize, n.first_index as usize + 1] {
+            let kids = [n.first_index as usize, n.first_index as usize + 1];
+            if done {
+                under[k] = under[kids[0]] + under[kids[1]];
+                assert_eq!(counts[k], [under[k], under[k]], "node {k}");
+                continue;
+            }
+            stack.push((k, d, true));
+            for c in kids {
                 let cb = &b.nodes[c].aabb;
                 assert!(n.aabb.min.cmple(cb.min).all() && cb.max.cmple(n.aabb.max).all());
-                stack.push((c, d + 1));
+                stack.push((c, d + 1, false));
             }
         }
         assert!(seen.iter().all(|&s| s), "a primitive in no leaf");
@@ -528,7 +589,7 @@ mod tests {
             let mut refs: Vec<Ref> = (0..n as u32)
                 .map(|i| {
                     let p = Vec3::new((i * 37 % 101) as f32, (i % 13) as f32, -(i as f32));
-                    Ref::new(&prim(p, p + 1.0).aabb, i)
+                    Ref::new(&prim(p, p + 1.0).aabb, i, false)
                 })
                 .collect();
             // A side for each ref that follows no pattern of the order.
