@@ -159,6 +159,8 @@ impl Bins {
 struct Binning {
     lo: Vec4,
     scale: Vec4,
+    /// The last bin, k − 1, in every lane.
+    last: Vec4,
     k: usize,
 }
 
@@ -178,15 +180,20 @@ impl Binning {
         Binning {
             lo: cent.lo,
             scale,
+            last: Vec4::splat(k as f32 - 1.0),
             k,
         }
     }
 
+    /// The ref's bin on each axis. Clamped as floats, so that the four
+    /// lanes are truncated in one instruction: an integer conversion of
+    /// each lane on its own, saturating, was the larger part of the bins'
+    /// filling. (A NaN lane, which finite boxes do not make, would clamp
+    /// to bin 0 as well.)
     #[inline(always)]
     fn bins(&self, r: &Ref) -> IVec4 {
-        ((r.centre2() - self.lo) * self.scale)
-            .as_ivec4()
-            .clamp(IVec4::ZERO, IVec4::splat(self.k as i32 - 1))
+        let b = ((r.centre2() - self.lo) * self.scale).clamp(Vec4::ZERO, self.last);
+        IVec4::from_array(wide::f32x4::from(b.to_array()).fast_trunc_int().to_array())
     }
 
     fn fill(&self, refs: &[Ref]) -> Bins {
