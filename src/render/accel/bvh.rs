@@ -46,6 +46,24 @@ const ANALYTIC: u32 = 1 << 30;
 const TWO: u32 = 1 << 29;
 const INDEX: u32 = TWO - 1;
 
+/// An inner child is named by where its node starts in [`Bvh::nodes`], in
+/// units of `1 << NODE_SHIFT` bytes, rather than by its index: a shift
+/// finds it, where an index took a multiply by the node's size (a node is
+/// not a power of two bytes) and an add, three cycles more on the chain
+/// from one node's arrival to the next's address that a ray waits on.
+const NODE_SHIFT: u32 = 5;
+const NODE_STEP: usize = std::mem::size_of::<Node>() >> NODE_SHIFT;
+const _: () = assert!(std::mem::size_of::<Node>().is_multiple_of(1 << NODE_SHIFT));
+
+/// The child slot value of the node at `index`.
+fn node_ref(index: usize) -> u32 {
+    index
+        .checked_mul(NODE_STEP)
+        .and_then(|r| u32::try_from(r).ok())
+        .filter(|r| r & LEAF == 0)
+        .expect("the tree's nodes fit its child references")
+}
+
 /// Whether child slot value `child` is a leaf of two packs.
 #[inline(always)]
 fn two_packs(child: u32) -> bool {
@@ -218,7 +236,9 @@ pub struct Bvh {
     /// (a small scene) the analytic primitives are tested after the packs,
     /// in order too.
     flat: usize,
-    pub nodes: Vec<Node>,
+    /// Private, so that only the build writes them: the traversal reads a
+    /// node by the offset its parent holds (see [`NODE_SHIFT`]) unchecked.
+    nodes: Vec<Node>,
     pub packs: Vec<TriPack>,
     /// The primitive id of each analytic leaf.
     pub analytic: Vec<u32>,
@@ -691,7 +711,7 @@ impl Collapse<'_> {
             match kind {
                 Kid::Node => {
                     let child = out.base.nodes;
-                    node.set(slot, aabb, child as u32);
+                    node.set(slot, aabb, node_ref(child));
                     slot += 1;
                     subtrees.push(out.take(self.sizes[child - self.first_node]));
                 }
@@ -706,7 +726,7 @@ impl Collapse<'_> {
                         own.set(s, &aabb, c);
                     }
                     leaf.nodes[0].write(own);
-                    node.set(slot, aabb, child as u32);
+                    node.set(slot, aabb, node_ref(child));
                     slot += 1;
                 }
                 Kid::Leaf => {
@@ -833,7 +853,7 @@ impl Bvh {
         let mut current = 0u32;
         loop {
             if current & LEAF == 0 {
-                let node = &self.nodes[current as usize];
+                let node = self.node(current);
                 leaf.node();
                 let (t0, enters) = br.test(node, t_best);
                 let mask = enters.to_bitmask();
@@ -927,7 +947,7 @@ impl Bvh {
         let mut current = 0u32;
         loop {
             if current & LEAF == 0 {
-                let node = &self.nodes[current as usize];
+                let node = self.node(current);
                 leaf.node();
                 let mut mask = br.test(node, ray.t_max).1.to_bitmask();
                 if mask != 0 {
@@ -964,7 +984,7 @@ impl Bvh {
     #[inline(always)]
     fn prefetch(&self, child: u32) {
         if child & LEAF == 0 {
-            prefetch(self.nodes.as_ptr().wrapping_add(child as usize));
+            prefetch(self.node_ptr(child));
         } else if child & ANALYTIC == 0 {
             let first = self.packs.as_ptr().wrapping_add((child & INDEX) as usize);
             prefetch(first);
@@ -972,6 +992,35 @@ impl Bvh {
                 prefetch(first.wrapping_add(1));
             }
         }
+    }
+
+    /// Where inner child `child`'s node is (any value: the pointer may lie
+    /// outside the nodes, for a prefetch).
+    #[inline(always)]
+    fn node_ptr(&self, child: u32) -> *const Node {
+        let offset = (child as usize) << NODE_SHIFT;
+        self.nodes.as_ptr().cast::<u8>().wrapping_add(offset).cast()
+    }
+
+    /// Inner child `child`'s node.
+    #[inline(always)]
+    fn node(&self, child: u32) -> &Node {
+        debug_assert!(
+            child & LEAF == 0
+                && (child as usize).is_multiple_of(NODE_STEP)
+                && (child as usize / NODE_STEP) < self.nodes.len()
+        );
+        // SAFETY: an inner child's value is only ever written by
+        // `Collapse::write`, as `node_ref` of the index of a node it writes
+        // into `nodes` (the root, 0, is always one), and the nodes are not
+        // changed after the build: the offset is a node's start within the
+        // array.
+        unsafe { &*self.node_ptr(child) }
+    }
+
+    /// The tree's nodes, the root first (none without a tree).
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
     }
 
     /// Bytes held by nodes and packs.

@@ -573,7 +573,7 @@ impl Accel {
         match &self.bvh {
             None => AccelStats::default(),
             Some(b) => AccelStats {
-                nodes: b.nodes.len(),
+                nodes: b.nodes().len(),
                 packs: b.packs.len(),
                 flat_packs: b.flat_len(),
                 sah_cost: b.sah_cost(),
@@ -924,12 +924,15 @@ mod tests {
                 pool.install(|| Accel::build(prims.clone(), spheres.clone(), disks.clone()));
             let bvh = accel.bvh.as_ref().unwrap();
             assert!(
-                bvh.nodes.len() > 500,
+                bvh.nodes().len() > 500,
                 "a tree deep enough to be written in parallel"
             );
             format!(
                 "{:?} {:?} {:?} {:?}",
-                bvh.nodes, bvh.packs, bvh.analytic, accel.slots
+                bvh.nodes(),
+                bvh.packs,
+                bvh.analytic,
+                accel.slots
             )
         };
         assert!(on(1) == on(3), "one thread and three built different trees");
