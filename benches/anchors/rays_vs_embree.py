@@ -11,7 +11,8 @@ alternating order, for each thread count; the one-thread measurements are
 pinned to one core, so that neither is moved between cores mid-run. The
 table gives each side's best rate over the rounds, the ratio of the bests,
 and the median of the rounds' own ratios (radiant ÷ Embree; above 1,
-radiant is faster). The two agree when the machine was steady.
+radiant is faster). The two agree when the machine was steady. `--raw FILE`
+also writes every round's rates, one JSON line each, for a look at the spread.
 """
 
 import argparse
@@ -67,6 +68,7 @@ def main():
     ap.add_argument("--only", default="icosphere", choices=("icosphere", "cornell-box"))
     ap.add_argument("--threads", type=int, choices=(1, 2), help="one thread count (default both)")
     ap.add_argument("--dir", default="/tmp/radiant-rays", help="where the rays are dumped")
+    ap.add_argument("--raw", help="a file for every round's rates (JSON lines)")
     args = ap.parse_args()
     bench = args.bench or bench_binary()
     # The triangles and rays, once; every round reads the same.
@@ -76,12 +78,19 @@ def main():
               "--only", args.only, "--no-build"]
     radiant = [bench, "--only", args.only, "--repeat", str(args.repeat)]
     seen = {"radiant": [], "embree": []}
+    raw = open(args.raw, "w") if args.raw else None
     for r in range(args.rounds):
         for threads in [args.threads] if args.threads else [1, 2]:
             runs = [("radiant", radiant + ["--threads", str(threads)]),
                     ("embree", embree + ["--threads", str(threads)])]
             for name, cmd in runs if r % 2 == 0 else runs[::-1]:
                 seen[name].append(rates(cmd, threads))
+                if raw:
+                    for (case, query, thr), rate in seen[name][-1].items():
+                        raw.write(json.dumps({"round": r + 1, "renderer": name, "case": case,
+                                              "query": query, "threads": thr,
+                                              "mrays_per_s": rate}) + "\n")
+                    raw.flush()
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
     print(f"{args.only}: radiant ÷ Embree 4, {args.rounds} rounds of best-of-{args.repeat}"
           " (one thread pinned to one core)")
