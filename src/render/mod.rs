@@ -312,10 +312,7 @@ impl Lanes {
     pub fn avx512() -> bool {
         #[cfg(target_arch = "x86_64")]
         {
-            std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-                && std::arch::is_x86_feature_detected!("avx512bw")
-                && std::arch::is_x86_feature_detected!("avx512dq")
+            simd::avx512_features!(detect)
         }
         #[cfg(not(target_arch = "x86_64"))]
         {

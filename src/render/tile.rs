@@ -312,18 +312,19 @@ fn sixteen<L: LaneSamplerKind, const ST: u8>(
 ) -> u64 {
     #[cfg(target_arch = "x86_64")]
     {
-        #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
-        fn run<L: LaneSamplerKind, const ST: u8>(
-            k: &Kernel,
-            ci: usize,
-            acc: &mut [Accum],
-            diff: &mut [[f32; 3]],
-            s0: u32,
-            n: u32,
-            c: &mut Counters,
-        ) -> u64 {
-            let ps = k.packet.as_ref().expect("a packet kernel has its scene");
-            packet::tile::<Avx512, L::Lanes<Avx512>, ST>(k, ps, ci, acc, diff, s0, n, c)
+        super::simd::avx512_features! {
+            fn run<L: LaneSamplerKind, const ST: u8>(
+                k: &Kernel,
+                ci: usize,
+                acc: &mut [Accum],
+                diff: &mut [[f32; 3]],
+                s0: u32,
+                n: u32,
+                c: &mut Counters,
+            ) -> u64 {
+                let ps = k.packet.as_ref().expect("a packet kernel has its scene");
+                packet::tile::<Avx512, L::Lanes<Avx512>, ST>(k, ps, ci, acc, diff, s0, n, c)
+            }
         }
         debug_assert!(Lanes::avx512());
         // SAFETY: the kernel chooses sixteen lanes only after

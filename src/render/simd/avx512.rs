@@ -1,8 +1,8 @@
 //! Sixteen lanes on AVX-512 (F, VL, BW, DQ), chosen at run time: the crate
 //! is built for x86-64-v3, so these types may only be used inside functions
-//! compiled with `#[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]`
-//! and entered after `is_x86_feature_detected!` said yes (see
-//! `render::packet`). Every method is `#[inline(always)]`, so in such a
+//! compiled for those features (wrapped in `avx512_features! { fn ... }`)
+//! and entered after `avx512_features!(detect)` said yes (see
+//! `render::tile`). Every method is `#[inline(always)]`, so in such a
 //! function the intrinsics are compiled in place. Masks are AVX-512 mask
 //! registers.
 

@@ -14,6 +14,11 @@ pub mod avx2;
 pub mod avx512;
 pub mod scalar;
 
+#[cfg(target_arch = "x86_64")]
+include!("features.rs");
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx512_features;
+
 use std::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Neg, Not, Shl, Shr, Sub};
 
 /// A lane width and its types.

@@ -100,9 +100,10 @@ fn avx2_lanes_agree_with_scalar_arithmetic() {
 #[test]
 #[cfg_attr(not(host_avx512), ignore = "this CPU has no AVX-512")]
 fn avx512_lanes_agree_with_scalar_arithmetic() {
-    #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
-    fn run() {
-        agrees::<avx512::Avx512>();
+    super::avx512_features! {
+        fn run() {
+            agrees::<avx512::Avx512>();
+        }
     }
     assert!(crate::render::Lanes::avx512(), "this CPU has no AVX-512");
     // SAFETY: the CPU has the features `run` is compiled for.
