@@ -1,6 +1,7 @@
 // The AVX-512 subsets the sixteen-lane code is compiled for and asks the CPU
 // for, written once. Included by `simd/mod.rs` and by `build.rs` (which tells
-// the tests whether the building machine has them), so that what the tests
+// the tests whether the building machine has them), and read by `.ci/run`
+// (which skips the AVX-512 tests without them), so that what the tests
 // expect, what the renderer detects and what it is compiled for cannot drift
 // apart.
 
