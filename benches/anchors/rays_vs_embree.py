@@ -69,14 +69,17 @@ def main():
     ap.add_argument("--threads", type=int, choices=(1, 2), help="one thread count (default both)")
     ap.add_argument("--dir", default="/tmp/radiant-rays", help="where the rays are dumped")
     ap.add_argument("--raw", help="a file for every round's rates (JSON lines)")
+    ap.add_argument("--levels", type=int, default=8,
+                    help="icosphere subdivisions (20·4^N triangles; 8 = 1.31M)")
     args = ap.parse_args()
     bench = args.bench or bench_binary()
     # The triangles and rays, once; every round reads the same.
-    subprocess.run([bench, "--only", args.only, "--dump", args.dir, "--repeat", "1"],
+    levels = ["--levels", str(args.levels)]
+    subprocess.run([bench, "--only", args.only, "--dump", args.dir, "--repeat", "1"] + levels,
                    check=True, capture_output=True)
     embree = [sys.executable, os.path.join(HERE, "embree_rays.py"), args.dir, str(args.repeat),
               "--only", args.only, "--no-build"]
-    radiant = [bench, "--only", args.only, "--repeat", str(args.repeat)]
+    radiant = [bench, "--only", args.only, "--repeat", str(args.repeat)] + levels
     seen = {"radiant": [], "embree": []}
     raw = open(args.raw, "w") if args.raw else None
     for r in range(args.rounds):
