@@ -16,12 +16,12 @@
 //! boxes around small geometry large, and a ray that hits one usually ends
 //! there, so the tree is entered only by rays that reach its box before it.
 //!
-//! Collapse: a node takes its binary node's two children and keeps opening
-//! the child of largest surface area until it has eight (Wald et al.'s
-//! greedy collapse); a binary subtree of at most two packs' worth of
-//! primitives becomes a leaf, one slot for its packs plus one per analytic
-//! primitive, and free slots then take the two packs of such leaves apart
-//! (see [`Collapse::plan`]).
+//! Collapse: every wide node's children are the cheapest cut of its binary
+//! subtree into at most eight slots by the SAH cost the tree is measured
+//! by ([`Bvh::sah_cost`]), found exactly by a bottom-up dynamic programme
+//! over the binary tree (see [`Collapse::choose`]); a binary subtree of at
+//! most two packs' worth of primitives may be a leaf, one slot for its
+//! packs plus one per analytic primitive.
 
 use super::pack::{TriPack, LANES};
 use super::sah::Counts;
@@ -315,7 +315,10 @@ impl Bvh {
             first_node: self.nodes.len(),
             plans: Vec::new(),
             sizes: Vec::new(),
+            choice: Vec::new(),
+            inner: Vec::new(),
         };
+        c.choose();
         let total = c.plan(0);
         // Room for the tree, on huge pages before it is written.
         reserve_on_huge_pages(&mut self.nodes, total.nodes);
@@ -447,6 +450,24 @@ struct Collapse<'a> {
     /// (a leaf's own node: no children, itself).
     plans: Vec<Plan>,
     sizes: Vec<Size>,
+    /// Per binary node k and slot budget i + 1: how k's subtree is best
+    /// held in at most i + 1 slots of a wide node ([`Collapse::choose`]).
+    choice: Vec<[Choice; WIDTH]>,
+    /// Per binary node: what its own wide node holds, if it has one (a
+    /// leaf, or a split of its children).
+    inner: Vec<Choice>,
+}
+
+/// How a binary subtree is held in a budget of slots.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Choice {
+    /// As a leaf (its slots: [`Collapse::leaf_slots`]).
+    Leaf,
+    /// As a wide node of its own, one slot.
+    Node,
+    /// Its two children, the first in this many slots and the second in
+    /// the rest.
+    Split(u8),
 }
 
 /// A wide node's children: binary nodes, each a subtree of its own, a leaf
@@ -530,39 +551,6 @@ impl Collapse<'_> {
         self.counts[k][0] as usize <= LEAF_MAX && self.leaf_slots(k) <= WIDTH
     }
 
-    /// The slots binary node `k` takes as a wide node's child: a leaf's
-    /// ([`Collapse::leaf_slots`]), or one.
-    fn slots(&self, k: usize) -> usize {
-        if self.is_leaf(k) {
-            self.leaf_slots(k)
-        } else {
-            1
-        }
-    }
-
-    /// The index in `kids` of the largest binary node for which `open`
-    /// holds, if any.
-    fn largest(&self, kids: &[usize], open: impl Fn(usize) -> bool) -> Option<usize> {
-        kids.iter()
-            .enumerate()
-            .filter(|&(_, &k)| open(k))
-            .max_by(|a, b| self.area(*a.1).total_cmp(&self.area(*b.1)))
-            .map(|(i, _)| i)
-    }
-
-    /// Whether binary node `k` holds triangles alone, more than a pack's
-    /// worth, and each of its children at most a pack's worth.
-    fn halves_fill_packs(&self, k: usize) -> bool {
-        let [all, analytic] = self.counts[k].map(|c| c as usize);
-        !self.b2.nodes[k].is_leaf()
-            && analytic == 0
-            && all > LANES
-            && self.children(k).iter().all(|&c| {
-                let [all, analytic] = self.counts[c].map(|c| c as usize);
-                analytic == 0 && all <= LANES
-            })
-    }
-
     /// The primitives under binary node `k`.
     fn prims_under(&self, k: usize, out: &mut Vec<u32>) {
         let n = &self.b2.nodes[k];
@@ -599,66 +587,140 @@ impl Collapse<'_> {
         }
     }
 
+    /// The cheapest way to hold every binary subtree in each budget of one
+    /// to eight slots of a wide node, by what [`Bvh::sah_cost`] sums: a
+    /// slot costs its box's area times the tests a ray makes on entering
+    /// it (a node's one box test, plus what the node holds; a leaf's one
+    /// per pack and analytic primitive).
+    ///
+    /// Bottom up (children follow their parents in the binary tree), a
+    /// subtree in `i` slots is the cheapest of: a leaf, if it may be one
+    /// and fits; a node of its own in one slot, holding the best of being
+    /// a leaf or its children split over eight slots; or its children
+    /// split over the `i` slots, `a` to the first and `i − a` to the
+    /// second. That is Wald et al.'s greedy collapse made exact: it opens
+    /// a child where that is cheaper rather than where the box is largest,
+    /// and gives free slots to the halves of two-pack leaves only where
+    /// their boxes are smaller.
+    fn choose(&mut self) {
+        let n = self.b2.nodes.len();
+        let mut cost = vec![[f32::INFINITY; WIDTH]; n];
+        let mut choice = vec![[Choice::Node; WIDTH]; n];
+        let mut inner = vec![Choice::Leaf; n];
+        for k in (0..n).rev() {
+            let area = self.area(k);
+            let mut c = [f32::INFINITY; WIDTH];
+            let mut h = [Choice::Node; WIDTH];
+            // As a leaf: each pack and analytic primitive tested.
+            let leaf = self.is_leaf(k).then(|| {
+                let size = self.leaf_size(k);
+                area * (size.packs + size.analytic) as f32
+            });
+            if let Some(leaf) = leaf {
+                for i in self.leaf_slots(k) - 1..WIDTH {
+                    c[i] = leaf;
+                    h[i] = Choice::Leaf;
+                }
+            }
+            // dist[j]: both children in j + 1 slots, the first in best[j].
+            let mut dist = [f32::INFINITY; WIDTH];
+            let mut best = [0u8; WIDTH];
+            if self.may_split(k) {
+                let [l, r] = self.children(k);
+                debug_assert!(l > k && r > k, "children follow their parent");
+                let (cl, cr) = (&cost[l], &cost[r]);
+                for j in 1..WIDTH {
+                    for a in 0..j {
+                        let d = cl[a] + cr[j - 1 - a];
+                        if d < dist[j] {
+                            dist[j] = d;
+                            best[j] = a as u8 + 1;
+                        }
+                    }
+                }
+            }
+            // A node of its own: one slot, whose box a ray tests to enter
+            // what the node holds best.
+            let (held, own) = match leaf {
+                Some(leaf) if leaf <= dist[WIDTH - 1] => (leaf, Choice::Leaf),
+                _ => (dist[WIDTH - 1], Choice::Split(best[WIDTH - 1])),
+            };
+            inner[k] = own;
+            let node = area + held;
+            for i in 0..WIDTH {
+                if node < c[i] {
+                    c[i] = node;
+                    h[i] = Choice::Node;
+                }
+                if dist[i] < c[i] {
+                    c[i] = dist[i];
+                    h[i] = Choice::Split(best[i]);
+                }
+            }
+            cost[k] = c;
+            choice[k] = h;
+        }
+        self.choice = choice;
+        self.inner = inner;
+    }
+
+    /// Whether binary node `k` may be held as its two children: an inner
+    /// node, and if it may be a leaf, one whose children need no more packs
+    /// than it does (the halves of a two-pack leaf, a pack and analytic
+    /// primitives). Its cost cannot tell a pack of eight triangles from two
+    /// of four, but the memory a ray waits for can.
+    fn may_split(&self, k: usize) -> bool {
+        let node = &self.b2.nodes[k];
+        if node.is_leaf() {
+            return false;
+        }
+        if !self.is_leaf(k) {
+            return true;
+        }
+        let packs = |k| self.leaf_size(k).packs;
+        let [l, r] = self.children(k);
+        packs(l) + packs(r) <= packs(k)
+    }
+
+    /// The children binary node `k` gives a wide node in `slots` slots.
+    fn gather(&self, k: usize, slots: usize, kids: &mut Vec<(usize, Kid)>) {
+        match self.choice[k][slots - 1] {
+            Choice::Leaf => kids.push((k, Kid::Leaf)),
+            Choice::Node if self.inner[k] == Choice::Leaf => kids.push((k, Kid::Boxed)),
+            Choice::Node => kids.push((k, Kid::Node)),
+            Choice::Split(a) => {
+                let [l, r] = self.children(k);
+                self.gather(l, a as usize, kids);
+                self.gather(r, slots - a as usize, kids);
+            }
+        }
+    }
+
     /// Plans the wide node made from binary node `n2` and, depth first, its
     /// subtree, which it numbers from `self.plans.len()` as the nodes will
     /// be; returns what the subtree holds.
     ///
-    /// A node takes `n2`'s children and keeps opening the largest child too
-    /// big for a leaf (Wald et al.'s greedy collapse) while it has fewer
-    /// than eight. Slots left free then go to the halves of two-pack leaves
-    /// that fill a pack each. Leaves are never split into more packs: a
-    /// pack costs one test whether it holds one triangle or eight, and
-    /// fuller packs are less memory for a ray to wait for.
+    /// Its children are [`Collapse::choose`]'s split of `n2`'s, each
+    /// opened as far as the slots it was given. Leaves are never split into
+    /// more packs than their triangles need: a pack costs one test whether
+    /// it holds one triangle or eight, and fuller packs are less memory for
+    /// a ray to wait for.
     fn plan(&mut self, n2: usize) -> Size {
         let index = self.plans.len();
-        let mut kids: Vec<usize> = if self.b2.nodes[n2].is_leaf() {
-            vec![n2]
-        } else {
-            self.children(n2).to_vec()
-        };
-        while kids.len() < WIDTH {
-            let Some(i) = self.largest(&kids, |k| !self.is_leaf(k)) else {
-                break;
-            };
-            let k = kids.swap_remove(i);
-            kids.extend(self.children(k));
-        }
-        // Slots still free: the largest two-pack leaves whose halves fill a
-        // pack each are split into those halves, a slot and a box each. The
-        // tree is no deeper and holds the same packs, but a ray that meets
-        // one half no longer tests the other.
-        while kids.iter().map(|&k| self.slots(k)).sum::<usize>() < WIDTH {
-            let Some(i) = self.largest(&kids, |k| self.halves_fill_packs(k)) else {
-                break;
-            };
-            let k = kids.swap_remove(i);
-            kids.extend(self.children(k));
-        }
-        // Past eight slots (analytic primitives each take one), the leaves
-        // with the most get nodes of their own.
-        let slots: Vec<usize> = kids.iter().map(|&k| self.slots(k)).collect();
-        let mut boxed = vec![false; kids.len()];
-        while (0..kids.len())
-            .map(|i| if boxed[i] { 1 } else { slots[i] })
-            .sum::<usize>()
-            > WIDTH
-        {
-            let worst = (0..kids.len())
-                .filter(|&i| !boxed[i])
-                .max_by_key(|&i| slots[i])
-                .unwrap();
-            boxed[worst] = true;
+        let mut kids = Vec::with_capacity(WIDTH);
+        match self.inner[n2] {
+            Choice::Split(a) => {
+                let [l, r] = self.children(n2);
+                self.gather(l, a as usize, &mut kids);
+                self.gather(r, WIDTH - a as usize, &mut kids);
+            }
+            _ => kids.push((n2, Kid::Leaf)),
         }
         let mut plan = Plan {
             kids: [(0, Kid::Leaf); WIDTH],
             len: kids.len(),
         };
-        for (i, &k) in kids.iter().enumerate() {
-            let kind = match (self.is_leaf(k), boxed[i]) {
-                (false, _) => Kid::Node,
-                (true, false) => Kid::Leaf,
-                (true, true) => Kid::Boxed,
-            };
+        for (i, &(k, kind)) in kids.iter().enumerate() {
             plan.kids[i] = (k as u32, kind);
         }
         self.plans.push(plan);
@@ -1330,10 +1392,9 @@ mod tests {
     }
 
     /// Twelve clusters of eight small triangles, far apart: more than a
-    /// node's slots. The greedy collapse stops at leaves of two clusters (a
-    /// pack each), six of them; the two free slots then go to the halves
-    /// of two of those leaves. No node with a free slot keeps a leaf of two
-    /// packs whose halves would fill one each.
+    /// node's slots as single packs. The halves of a two-pack leaf have
+    /// smaller boxes than the leaf, so a node with a slot free never keeps
+    /// one whole.
     #[test]
     fn free_slots_split_two_pack_leaves_into_their_packs() {
         let mut prims = Vec::new();

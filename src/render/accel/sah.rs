@@ -9,16 +9,17 @@
 //! which the collapse reads. obvhs's own builder (PLOC, which merges
 //! clusters bottom up along a Morton curve, at any of its presets) gave
 //! the 1.31M-triangle icosphere's wide tree an SAH cost
-//! ([`super::bvh::Bvh::sah_cost`]) of 17.1 against 15.5 for this one;
+//! ([`super::bvh::Bvh::sah_cost`], under the greedy collapse of the
+//! time) of 17.1 against 15.5 for this one;
 //! closest-hit camera rays visit 8.75 nodes and 2.43 packs in it against
 //! 8.01 and 1.75 here, and are 10% faster.
 //!
 //! What the collapse makes of the lowest levels shapes two of them:
 //! - a range of at most a pack's worth becomes one pack however it is split,
 //!   so it is halved as it lies, without bins;
-//! - a range of up to two packs' worth is a leaf of two packs, whose halves
-//!   take a node slot each when a slot is free: it is split only where
-//!   each side fills at most a pack.
+//! - a range of up to two packs' worth may be a leaf of two packs, whose
+//!   halves the collapse gives a node slot each when a slot is free: it is
+//!   split only where each side fills at most a pack.
 //!
 //! Both sides of a split are built on separate threads while they are large,
 //! and the bins of a large range are filled on every thread; a subtree of
