@@ -14,7 +14,8 @@
 //! vanished, and the moved render disagrees with the original by tens of
 //! standard errors.
 
-use crate::common::stats::Family;
+use crate::common::meshes;
+use crate::common::stats::{sidak_z, Family};
 use radiant::render::{
     self, ControlVariate, NoObserver, PassOptions, SamplerKind, Settings, Snapshot, Strategy,
 };
@@ -242,4 +243,77 @@ fn strategies_agree_on_every_bundled_scene_and_far_from_the_origin() {
         100.0 * family.share_within_99()
     );
     family.assert_all(0.01);
+}
+
+/// A sphere of `radius` on a floor under a small sphere light, seen from
+/// above: the sphere analytic, or (`Some(level)`) a mesh of the subdivided
+/// octahedron's flat triangles with its vertices on that sphere.
+fn sphere_on_a_floor(mesh_level: Option<u32>) -> Value {
+    let (radius, center) = (0.6, [0.0, 0.0, 0.6]);
+    let sphere = match mesh_level {
+        None => json!({"type": "sphere", "material": "clay", "center": center, "radius": radius}),
+        Some(level) => {
+            let (positions, indices) = meshes::octahedron(level);
+            json!({"type": "mesh", "material": "clay", "positions": positions, "indices": indices,
+                   "transform": [{"scale": radius}, {"translate": center}]})
+        }
+    };
+    json!({
+        "camera": {"type": "perspective", "from": [0, -3.2, 2.2], "to": [0, 0, 0.45],
+                   "up": [0, 0, 1], "fov": 40, "resolution": [48, 48]},
+        "materials": {
+            "floor": {"type": "diffuse", "albedo": 0.7},
+            "clay": {"type": "diffuse", "albedo": [0.8, 0.35, 0.2]}
+        },
+        "shapes": [
+            {"type": "quad", "material": "floor", "transform": [{"scale": 4}]},
+            sphere,
+            {"type": "sphere", "emission": 60, "center": [0.8, -0.6, 2.6], "radius": 0.25}
+        ]
+    })
+}
+
+/// A sphere made of 32 768 flat triangles (level 6), in the BVH rather than
+/// the flat list, renders as the analytic sphere it approximates: the same
+/// image within the standard errors, block by block, its shading, its
+/// silhouette and its shadow. The faceting is far below those errors: each
+/// face lies at most about 1e-4 of the radius inside the sphere, and a
+/// pixel averages dozens of faces' normals. That the comparison can see
+/// faceting at all is checked on a coarse mesh (level 2, 128 faces), which
+/// must fail it.
+#[test]
+fn a_triangulated_sphere_renders_as_the_analytic_one() {
+    let settings = |seed| Settings {
+        spp: Some(SPP),
+        max_depth: 6,
+        rr_depth: Some(3),
+        strategy: Strategy::Mis,
+        sampler: SamplerKind::Independent,
+        seed,
+        ..Settings::default()
+    };
+    let analytic = render(&sphere_on_a_floor(None), &settings(1));
+    let fine = render(&sphere_on_a_floor(Some(6)), &settings(2));
+    let mut family = Family::new();
+    family.compare("level-6 mesh vs analytic sphere", &fine, &analytic, BLOCK);
+    eprintln!(
+        "level 6: {} z-tests, worst |z| {:.2}, {:.2}% within the uncorrected 99% bound",
+        family.len(),
+        family.worst(),
+        100.0 * family.share_within_99()
+    );
+    family.assert_all(0.01);
+
+    let coarse = render(&sphere_on_a_floor(Some(2)), &settings(3));
+    let mut coarse_family = Family::new();
+    coarse_family.compare("level-2 mesh vs analytic sphere", &coarse, &analytic, BLOCK);
+    let threshold = sidak_z(coarse_family.len(), 0.01);
+    eprintln!(
+        "level 2: worst |z| {:.2} against the threshold {threshold:.2}",
+        coarse_family.worst()
+    );
+    assert!(
+        coarse_family.worst() > threshold,
+        "a 128-face sphere passed for the analytic one: the comparison cannot see faceting"
+    );
 }

@@ -3,7 +3,7 @@
 //! shared mesh edges, degenerate input, grazing angles, tiny bright lights,
 //! NaN and infinite radiance, and scale invariance of closed-form answers.
 
-use crate::common::stats;
+use crate::common::{meshes, stats};
 
 use glam::{Vec2, Vec3};
 use radiant::render::geometry::{spawn_origin, Ray};
@@ -118,57 +118,11 @@ fn leaving_rays_never_rehit_their_sphere_or_disk() {
     }
 }
 
-/// A closed mesh: a subdivided octahedron (`level` subdivisions), with
-/// shared edges and vertices everywhere.
-fn octahedron(level: u32) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
-    let mut pos: Vec<[f64; 3]> = vec![
-        [1.0, 0.0, 0.0],
-        [-1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, -1.0, 0.0],
-        [0.0, 0.0, 1.0],
-        [0.0, 0.0, -1.0],
-    ];
-    let mut tris: Vec<[u32; 3]> = vec![
-        [0, 2, 4],
-        [2, 1, 4],
-        [1, 3, 4],
-        [3, 0, 4],
-        [2, 0, 5],
-        [1, 2, 5],
-        [3, 1, 5],
-        [0, 3, 5],
-    ];
-    for _ in 0..level {
-        let mut next = Vec::new();
-        let mut mid = std::collections::HashMap::new();
-        let mut m = |a: u32, b: u32, pos: &mut Vec<[f64; 3]>| {
-            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                let (p, q) = (pos[a as usize], pos[b as usize]);
-                let v = [
-                    (p[0] + q[0]) / 2.0,
-                    (p[1] + q[1]) / 2.0,
-                    (p[2] + q[2]) / 2.0,
-                ];
-                let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                pos.push([v[0] / l, v[1] / l, v[2] / l]);
-                pos.len() as u32 - 1
-            })
-        };
-        for [a, b, c] in tris {
-            let (ab, bc, ca) = (m(a, b, &mut pos), m(b, c, &mut pos), m(c, a, &mut pos));
-            next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
-        }
-        tris = next;
-    }
-    (pos, tris)
-}
-
 #[test]
 fn rays_at_shared_edges_and_vertices_never_slip_through() {
     // Level 1 (32 triangles) uses the flat list, level 3 (512) the BVH.
     for level in [1u32, 3] {
-        let (pos, tris) = octahedron(level);
+        let (pos, tris) = meshes::octahedron(level);
         let scene = build(
             &json!({"camera": camera(), "shapes": [{"type": "mesh", "positions": pos, "indices": tris}]}),
         );

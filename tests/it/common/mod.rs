@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod http;
+pub mod meshes;
 pub mod process;
 pub mod proxy;
 pub mod server;

@@ -211,6 +211,14 @@ impl Family {
         self.tests.len()
     }
 
+    /// The largest |z| so far (NaN counts as infinite).
+    pub fn worst(&self) -> f64 {
+        self.tests
+            .iter()
+            .map(|(_, z)| if z.is_nan() { f64::INFINITY } else { z.abs() })
+            .fold(0.0, f64::max)
+    }
+
     /// The share of tests with |z| within the two-sided 99% bound (2.576),
     /// uncorrected: 0.99 is what independent unbiased estimates give.
     pub fn share_within_99(&self) -> f64 {
