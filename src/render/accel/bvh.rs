@@ -315,6 +315,7 @@ impl Bvh {
             first_node: self.nodes.len(),
             plans: Vec::new(),
             sizes: Vec::new(),
+            cut_ids: Vec::new(),
             choice: Vec::new(),
             inner: Vec::new(),
         };
@@ -450,11 +451,15 @@ struct Collapse<'a> {
     /// (a leaf's own node: no children, itself).
     plans: Vec<Plan>,
     sizes: Vec<Size>,
-    /// Per binary node k and slot budget i + 1: how k's subtree is best
-    /// held in at most i + 1 slots of a wide node ([`Collapse::choose`]).
+    /// The binary nodes with a choice to make ([`Collapse::fixed`]: not
+    /// the many inside a pack's worth), ascending; `choice` and `inner` are
+    /// theirs, by position here.
+    cut_ids: Vec<u32>,
+    /// Per slot budget i + 1: how the subtree is best held in at most
+    /// i + 1 slots of a wide node ([`Collapse::choose`]).
     choice: Vec<[Choice; WIDTH]>,
-    /// Per binary node: what its own wide node holds, if it has one (a
-    /// leaf, or a split of its children).
+    /// What the subtree's own wide node holds, if it has one (a leaf, or a
+    /// split of its children).
     inner: Vec<Choice>,
 }
 
@@ -602,40 +607,46 @@ impl Collapse<'_> {
     /// a child where that is cheaper rather than where the box is largest,
     /// and gives free slots to the halves of two-pack leaves only where
     /// their boxes are smaller.
+    ///
+    /// Only the binary nodes with a choice are kept (219 339 of the 2.6M of
+    /// the 1.31M-triangle icosphere): the rest are leaves in any budget
+    /// they fit ([`Collapse::fixed`]), their costs known without a table.
     fn choose(&mut self) {
         let n = self.b2.nodes.len();
-        let mut cost = vec![[f32::INFINITY; WIDTH]; n];
-        let mut choice = vec![[Choice::Node; WIDTH]; n];
-        let mut inner = vec![Choice::Leaf; n];
-        for k in (0..n).rev() {
+        let ids: Vec<u32> = (0..n as u32).filter(|&k| !self.fixed(k as usize)).collect();
+        let mut cost = vec![[f32::INFINITY; WIDTH]; ids.len()];
+        let mut choice = vec![[Choice::Node; WIDTH]; ids.len()];
+        let mut inner = vec![Choice::Leaf; ids.len()];
+        let cost_of = |k: usize, cost: &[[f32; WIDTH]]| match ids.binary_search(&(k as u32)) {
+            Ok(i) => cost[i],
+            Err(_) => self.fixed_cost(k),
+        };
+        for (i, &k) in ids.iter().enumerate().rev() {
+            let k = k as usize;
             let area = self.area(k);
             let mut c = [f32::INFINITY; WIDTH];
             let mut h = [Choice::Node; WIDTH];
             // As a leaf: each pack and analytic primitive tested.
-            let leaf = self.is_leaf(k).then(|| {
-                let size = self.leaf_size(k);
-                area * (size.packs + size.analytic) as f32
-            });
+            let leaf = self.is_leaf(k).then(|| self.leaf_cost(k));
             if let Some(leaf) = leaf {
-                for i in self.leaf_slots(k) - 1..WIDTH {
-                    c[i] = leaf;
-                    h[i] = Choice::Leaf;
+                for b in self.leaf_slots(k) - 1..WIDTH {
+                    c[b] = leaf;
+                    h[b] = Choice::Leaf;
                 }
             }
-            // dist[j]: both children in j + 1 slots, the first in best[j].
+            // dist[j]: both children in j + 1 slots, the first in best[j]
+            // (every node kept may be split).
             let mut dist = [f32::INFINITY; WIDTH];
             let mut best = [0u8; WIDTH];
-            if self.may_split(k) {
-                let [l, r] = self.children(k);
-                debug_assert!(l > k && r > k, "children follow their parent");
-                let (cl, cr) = (&cost[l], &cost[r]);
-                for j in 1..WIDTH {
-                    for a in 0..j {
-                        let d = cl[a] + cr[j - 1 - a];
-                        if d < dist[j] {
-                            dist[j] = d;
-                            best[j] = a as u8 + 1;
-                        }
+            let [l, r] = self.children(k);
+            debug_assert!(l > k && r > k, "children follow their parent");
+            let (cl, cr) = (cost_of(l, &cost), cost_of(r, &cost));
+            for j in 1..WIDTH {
+                for a in 0..j {
+                    let d = cl[a] + cr[j - 1 - a];
+                    if d < dist[j] {
+                        dist[j] = d;
+                        best[j] = a as u8 + 1;
                     }
                 }
             }
@@ -645,23 +656,58 @@ impl Collapse<'_> {
                 Some(leaf) if leaf <= dist[WIDTH - 1] => (leaf, Choice::Leaf),
                 _ => (dist[WIDTH - 1], Choice::Split(best[WIDTH - 1])),
             };
-            inner[k] = own;
+            inner[i] = own;
             let node = area + held;
-            for i in 0..WIDTH {
-                if node < c[i] {
-                    c[i] = node;
-                    h[i] = Choice::Node;
+            for b in 0..WIDTH {
+                if node < c[b] {
+                    c[b] = node;
+                    h[b] = Choice::Node;
                 }
-                if dist[i] < c[i] {
-                    c[i] = dist[i];
-                    h[i] = Choice::Split(best[i]);
+                if dist[b] < c[b] {
+                    c[b] = dist[b];
+                    h[b] = Choice::Split(best[b]);
                 }
             }
-            cost[k] = c;
-            choice[k] = h;
+            cost[i] = c;
+            choice[i] = h;
         }
+        self.cut_ids = ids;
         self.choice = choice;
         self.inner = inner;
+    }
+
+    /// A leaf's cost: its box's area for each pack and analytic primitive.
+    fn leaf_cost(&self, k: usize) -> f32 {
+        let size = self.leaf_size(k);
+        self.area(k) * (size.packs + size.analytic) as f32
+    }
+
+    /// Whether binary node `k` is a leaf in every budget it fits (a node of
+    /// its own below that): one that may not be split.
+    fn fixed(&self, k: usize) -> bool {
+        self.is_leaf(k) && !self.may_split(k)
+    }
+
+    /// A [`Collapse::fixed`] node's cost in each budget.
+    fn fixed_cost(&self, k: usize) -> [f32; WIDTH] {
+        let (leaf, slots) = (self.leaf_cost(k), self.leaf_slots(k));
+        std::array::from_fn(|b| {
+            if b + 1 >= slots {
+                leaf
+            } else {
+                self.area(k) + leaf
+            }
+        })
+    }
+
+    /// How binary node `k` is best held in `slots` slots, and what its own
+    /// node holds ([`Collapse::choose`]'s, or a fixed node's).
+    fn choice(&self, k: usize, slots: usize) -> (Choice, Choice) {
+        match self.cut_ids.binary_search(&(k as u32)) {
+            Ok(i) => (self.choice[i][slots - 1], self.inner[i]),
+            Err(_) if slots >= self.leaf_slots(k) => (Choice::Leaf, Choice::Leaf),
+            Err(_) => (Choice::Node, Choice::Leaf),
+        }
     }
 
     /// Whether binary node `k` may be held as its two children: an inner
@@ -684,11 +730,11 @@ impl Collapse<'_> {
 
     /// The children binary node `k` gives a wide node in `slots` slots.
     fn gather(&self, k: usize, slots: usize, kids: &mut Vec<(usize, Kid)>) {
-        match self.choice[k][slots - 1] {
-            Choice::Leaf => kids.push((k, Kid::Leaf)),
-            Choice::Node if self.inner[k] == Choice::Leaf => kids.push((k, Kid::Boxed)),
-            Choice::Node => kids.push((k, Kid::Node)),
-            Choice::Split(a) => {
+        match self.choice(k, slots) {
+            (Choice::Leaf, _) => kids.push((k, Kid::Leaf)),
+            (Choice::Node, Choice::Leaf) => kids.push((k, Kid::Boxed)),
+            (Choice::Node, _) => kids.push((k, Kid::Node)),
+            (Choice::Split(a), _) => {
                 let [l, r] = self.children(k);
                 self.gather(l, a as usize, kids);
                 self.gather(r, slots - a as usize, kids);
@@ -708,7 +754,7 @@ impl Collapse<'_> {
     fn plan(&mut self, n2: usize) -> Size {
         let index = self.plans.len();
         let mut kids = Vec::with_capacity(WIDTH);
-        match self.inner[n2] {
+        match self.choice(n2, WIDTH).1 {
             Choice::Split(a) => {
                 let [l, r] = self.children(n2);
                 self.gather(l, a as usize, &mut kids);
